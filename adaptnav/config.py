@@ -1,0 +1,79 @@
+"""Estimator configuration: priors of the motion and sensor-error parameters, per vehicle and sensor.
+
+A TOML file mirrors :class:`EngineConfig`::
+
+    gate_sigma = 8.0
+    [motion]                 # default for every vehicle (the book's aircraft: C = 10 m/s, beta = 1e-3 1/s)
+    C2 = 100.0
+    beta = 1e-3
+    [sensors.gnss1]          # default for a sensor of this name on any vehicle
+    kind = "position"
+    sigma2 = 1e6
+    [vehicles.v1]
+    axes = ["along", "cross"]
+    [vehicles.v1.sensors.dvl]
+    kind = "velocity"
+    sigma2 = 0.5
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from adaptnav.models.params import MotionParams, SensorParams, default_sensor
+
+
+class VehicleConfig(BaseModel):
+    """Priors of one vehicle; anything left out falls back to the engine-wide defaults."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    axes: tuple[str, ...] | None = None
+    motion: MotionParams | None = None
+    sensors: dict[str, SensorParams] = Field(default_factory=dict)
+
+
+class EngineConfig(BaseModel):
+    """Everything the engine needs besides the data."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    motion: MotionParams = MotionParams()
+    sensors: dict[str, SensorParams] = Field(default_factory=dict)
+    vehicles: dict[str, VehicleConfig] = Field(default_factory=dict)
+    gate_sigma: float | None = Field(default=8.0, gt=0.0)
+    """Innovations beyond this many predicted sigmas are not applied (an outlier alarm); None: off."""
+    params_interval: float = Field(default=10.0, gt=0.0)
+    """Seconds of sample time between two ParamReports of a vehicle."""
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> EngineConfig:
+        """Read a configuration file; raise ValueError with a readable reason if it is not valid."""
+        try:
+            data = tomllib.loads(Path(path).read_text())
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise ValueError(f"cannot read configuration {path}: {exc}") from exc
+        try:
+            return cls.model_validate(data)
+        except ValidationError as exc:
+            raise ValueError(f"invalid configuration {path}: {exc}") from exc
+
+    def motion_for(self, vehicle: str) -> MotionParams:
+        v = self.vehicles.get(vehicle)
+        return v.motion if v is not None and v.motion is not None else self.motion
+
+    def axes_for(self, vehicle: str) -> tuple[str, ...] | None:
+        v = self.vehicles.get(vehicle)
+        return v.axes if v is not None else None
+
+    def sensor_for(self, vehicle: str, sensor: str, kind: str) -> SensorParams:
+        """The configured error model of ``sensor`` on ``vehicle``, or the prior for its kind."""
+        v = self.vehicles.get(vehicle)
+        if v is not None and sensor in v.sensors:
+            return v.sensors[sensor]
+        if sensor in self.sensors:
+            return self.sensors[sensor]
+        return default_sensor(kind)

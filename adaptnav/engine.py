@@ -1,0 +1,147 @@
+"""The estimator without I/O: samples and commands in; estimates, parameter reports and events out.
+
+It never touches Zenoh, files, threads or the wall clock (DESIGN principle 1): the daemon, offline
+replay, tests and benchmarks all drive this same object, so replay is deterministic. Several vehicles
+run side by side; each has one independent estimator per axis (:mod:`adaptnav.vehicle`).
+
+Inputs are checked where they enter (DESIGN principle 6): a sample that cannot be used becomes an
+``input_rejected`` event and a counter, never an exception, and nothing already accepted is lost.
+"""
+
+from __future__ import annotations
+
+import math
+
+from adaptnav.config import EngineConfig
+from adaptnav.models.params import MotionParams, SensorParams
+from adaptnav.types import SENSOR_KINDS, Command, Counters, Event, Output, SensorSample
+from adaptnav.vehicle import VehicleEstimator
+
+
+class Engine:
+    """All vehicles' estimators behind one pure interface."""
+
+    def __init__(self, config: EngineConfig | None = None) -> None:
+        self.config = config or EngineConfig()
+        self.vehicles: dict[str, VehicleEstimator] = {}
+        self.counters = Counters()
+
+    def _vehicle(self, vehicle: str) -> VehicleEstimator:
+        v = self.vehicles.get(vehicle)
+        if v is None:
+            v = self.vehicles[vehicle] = VehicleEstimator(vehicle, self.config)
+        return v
+
+    # -- inputs ------------------------------------------------------------------------------------
+    def feed(self, vehicle: str, sensor: str, sample: SensorSample) -> list[Output]:
+        """Process one sample; exactly one Estimate (t == sample.t) comes back if it is accepted."""
+        reason = _check_sample(sample)
+        v = self._vehicle(vehicle)
+        if reason is None:
+            reason = self._check_against(v, sensor, sample)
+        if reason is not None:
+            return self.reject(vehicle, sensor, sample.t if math.isfinite(sample.t) else None, reason)
+        outputs: list[Output] = []
+        if v.n_axes is None:
+            v.n_axes = len(sample.value)
+        if sensor not in v.tracks:
+            outputs += v.join(sensor, sample.kind, sample.t)
+        outputs += v.process(sensor, sample, self.config.gate_sigma)
+        self.counters.accepted += 1
+        self.counters.estimates += 1
+        return outputs
+
+    @staticmethod
+    def _check_against(v: VehicleEstimator, sensor: str, sample: SensorSample) -> str | None:
+        """Checks that need what the engine already knows of the vehicle and sensor."""
+        if v.n_axes is not None and len(sample.value) != v.n_axes:
+            return f"{len(sample.value)} axes, vehicle has {v.n_axes}"
+        track = v.tracks.get(sensor)
+        if track is None:
+            configured = v.config.sensor_for(v.name, sensor, sample.kind)
+            if configured.kind != sample.kind:
+                return f"kind {sample.kind!r}, configured as {configured.kind!r}"
+            return None
+        if track.kind != sample.kind:
+            return f"kind {sample.kind!r}, sensor is {track.kind!r}"
+        if track.last_t is not None and not sample.t > track.last_t:
+            return f"t={sample.t!r} not after the sensor's previous sample t={track.last_t!r}"
+        return None
+
+    def reject(self, vehicle: str, sensor: str | None, t: float | None, reason: str) -> list[Output]:
+        """Record an input that cannot be used (the I/O layer calls this for unparseable messages)."""
+        self.counters.rejected += 1
+        key = reason.split(" ", 1)[0]
+        self.counters.by_reason[key] = self.counters.by_reason.get(key, 0) + 1
+        stamp = t if t is not None and math.isfinite(t) else self._last_time(vehicle)
+        return [Event(vehicle, stamp, "input_rejected", sensor, reason)]
+
+    def _last_time(self, vehicle: str) -> float:
+        v = self.vehicles.get(vehicle)
+        if v is None or v.last_estimate is None:
+            return 0.0
+        return v.last_estimate.t
+
+    def command(self, vehicle: str, command: Command) -> list[Output]:
+        """An announced schedule change: ``sensor_on``, ``sensor_off`` or ``reset``."""
+        v = self._vehicle(vehicle)
+        t = command.t if command.t is not None and math.isfinite(command.t) else self._last_time(vehicle)
+        if command.type == "reset":
+            self.vehicles[vehicle] = VehicleEstimator(vehicle, self.config)
+            return [Event(vehicle, t, "structure", None, "reset: estimator restarted from its priors")]
+        if command.type in ("sensor_on", "sensor_off"):
+            track = v.tracks.get(command.sensor or "")
+            if track is None:
+                return self.reject(vehicle, command.sensor, t, f"{command.type} for unknown sensor {command.sensor!r}")
+            on = command.type == "sensor_on"
+            if track.commanded_on == on:
+                return []
+            track.commanded_on = on
+            return [Event(vehicle, t, "structure", command.sensor,
+                          f"{command.type} by command; filter uses " + (", ".join(v.sensors_in_use()) or "nothing"))]
+        return self.reject(vehicle, command.sensor, t, f"unknown command {command.type!r}")
+
+    def sensor_alive(self, vehicle: str, sensor: str, alive: bool, t: float | None = None) -> list[Output]:
+        """A sensor's liveliness token appeared or disappeared."""
+        v = self._vehicle(vehicle)
+        track = v.tracks.get(sensor)
+        stamp = t if t is not None else self._last_time(vehicle)
+        if track is None:
+            return [Event(vehicle, stamp, "sensor_joined" if alive else "sensor_left", sensor, "liveliness")]
+        if track.alive == alive:
+            return []
+        track.alive = alive
+        kind = "sensor_joined" if alive else "sensor_left"
+        return [Event(vehicle, stamp, kind, sensor, "liveliness; filter uses " + (", ".join(v.sensors_in_use()) or "nothing"))]
+
+    def set_params(self, vehicle: str, motion: MotionParams | None = None,
+                   sensors: dict[str, SensorParams] | None = None, t: float | None = None) -> list[Output]:
+        """Hand a vehicle new parameter values (from self-tuning or an operator); bumpless."""
+        return self._vehicle(vehicle).set_params(motion, sensors, t)
+
+    # -- introspection -----------------------------------------------------------------------------
+    def state(self, vehicle: str) -> dict:
+        """JSON-able current estimate, parameters and structure of one vehicle."""
+        v = self.vehicles.get(vehicle)
+        return {"vehicle": vehicle, "known": False} if v is None else {"known": True, **v.state()}
+
+    def snapshot(self) -> dict:
+        """Plain data of every vehicle (estimates, filters, sensors) and the counters."""
+        return {
+            "vehicles": {name: v.snapshot() for name, v in self.vehicles.items()},
+            "counters": {"accepted": self.counters.accepted, "rejected": self.counters.rejected,
+                         "estimates": self.counters.estimates, "by_reason": dict(self.counters.by_reason)},
+        }
+
+
+def _check_sample(sample: SensorSample) -> str | None:
+    """Checks a sample can fail on its own (the I/O layer's parser makes the same ones)."""
+    if not math.isfinite(sample.t):
+        return "t is not a finite number"
+    if sample.kind not in SENSOR_KINDS:
+        return f"unknown kind {sample.kind!r}"
+    if not sample.value:
+        return "empty value"
+    if not all(math.isfinite(x) for x in sample.value):
+        return "non-finite value"
+    return None

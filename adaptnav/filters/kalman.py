@@ -1,0 +1,190 @@
+"""Continuous-discrete Kalman filter over an assembled :class:`StateSpaceModel`.
+
+* Prediction between any two sample times with the exact Van Loan step (irregular, asynchronous
+  samples from any number of sensors).
+* Scalar (sequential) updates in Joseph form, so the covariance stays symmetric positive
+  semi-definite (DESIGN principle 5).
+* Exact diffuse initialisation (Koopman's two-part covariance P + kappa P_inf, kappa -> infinity) for
+  the book's unbiasedness conditions C_i -> infinity (3.2): the time-varying filter then reproduces the
+  book's unbiased kernels, e.g. the growing-window line fit (6.66) with D = 4 sigma^2/t (6.32).
+* The model can be replaced between two samples (:meth:`set_model`): states that persist keep their
+  mean and covariance, new states start from their prior, removed states are marginalised out. That
+  is the bumpless structure change and retuning of ch. 12.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from adaptnav.filters.discretize import DiscretizationCache
+from adaptnav.models.statespace import StateSpaceModel
+
+DIFFUSE_VARIANCE = 1e12
+"""What a still-diffuse direction adds to a published variance, per unit of P_inf (m^2 for position).
+
+A coordinate nothing has observed yet has no finite error variance; it is published as this large,
+finite number (with mode "initializing"), never as infinity or NaN."""
+
+_DIFFUSE_TOL = 1e-10
+
+
+@dataclass(frozen=True, slots=True)
+class UpdateResult:
+    """What one scalar update did: the innovation, its variance, and whether it was applied."""
+
+    innovation: float
+    variance: float
+    applied: bool
+    diffuse: bool = False
+
+    @property
+    def normalized(self) -> float:
+        """Innovation in units of its predicted standard deviation (0 for a diffuse update)."""
+        if self.diffuse or self.variance <= 0.0:
+            return 0.0
+        return self.innovation / self.variance**0.5
+
+
+class ContinuousDiscreteKF:
+    """The running estimator of one axis."""
+
+    def __init__(self, model: StateSpaceModel, t: float | None = None) -> None:
+        self.model = model
+        self.t = t
+        self.x = np.zeros(model.n)
+        self.P = model.P0.copy()
+        self.Pinf: np.ndarray | None = None
+        self._diffuse_rank = int(model.diffuse.sum())
+        if self._diffuse_rank:
+            self.Pinf = np.diag(model.diffuse.astype(float))
+        self._steps = DiscretizationCache(model.F, model.Qc)
+        self._eye = np.eye(model.n)
+
+    # -- time update -------------------------------------------------------------------------------
+    def predict(self, t: float) -> None:
+        """Propagate to time ``t``; a time at or before the current one leaves the state as it is."""
+        if self.t is None:
+            self.t = t
+            return
+        dt = t - self.t
+        if dt <= 0.0:
+            return
+        Phi, Qd = self._steps.step(dt)
+        self.x = Phi @ self.x
+        self.P = Phi @ self.P @ Phi.T + Qd
+        if self.Pinf is not None:
+            self.Pinf = Phi @ self.Pinf @ Phi.T
+        self.t = t
+
+    # -- measurement update ------------------------------------------------------------------------
+    def update(self, h: np.ndarray, z: float, r: float, gate: float | None = None) -> UpdateResult:
+        """Condition on z = h x + v, Var v = r. With ``gate``, an innovation beyond ``gate`` predicted
+        standard deviations is not applied (an outlier, reported in the result)."""
+        PH = self.P @ h
+        S = float(h @ PH) + r
+        innovation = z - float(h @ self.x)
+        if self.Pinf is not None:
+            Minf = self.Pinf @ h
+            Finf = float(h @ Minf)
+            if Finf > _DIFFUSE_TOL * max(1.0, float(np.trace(self.Pinf))) * float(h @ h):
+                K = Minf / Finf
+                self.x = self.x + K * innovation
+                self._joseph(K, h, r)
+                self.Pinf = self.Pinf - np.outer(Minf, Minf) / Finf
+                self.Pinf = 0.5 * (self.Pinf + self.Pinf.T)
+                self._diffuse_rank -= 1
+                if self._diffuse_rank <= 0:
+                    self.Pinf = None
+                return UpdateResult(innovation, S, True, diffuse=True)
+        if not S > 0.0:
+            return UpdateResult(innovation, S, False)
+        if gate is not None and innovation * innovation > gate * gate * S:
+            return UpdateResult(innovation, S, False)
+        K = PH / S
+        self.x = self.x + K * innovation
+        self._joseph(K, h, r)
+        return UpdateResult(innovation, S, True)
+
+    def _joseph(self, K: np.ndarray, h: np.ndarray, r: float) -> None:
+        A = self._eye - np.outer(K, h)
+        P = A @ self.P @ A.T
+        if r:
+            P += r * np.outer(K, K)
+        self.P = 0.5 * (P + P.T)
+
+    def reset_state(self, index: int) -> None:
+        """Set one state to zero with zero variance (restarting an accelerometer's interval integrator)."""
+        self.x[index] = 0.0
+        self.P[index, :] = 0.0
+        self.P[:, index] = 0.0
+        if self.Pinf is not None:
+            self.Pinf[index, :] = 0.0
+            self.Pinf[:, index] = 0.0
+
+    # -- outputs -----------------------------------------------------------------------------------
+    def output(self, h: np.ndarray) -> tuple[float, float]:
+        """Mean and error variance of the linear functional h x (never negative)."""
+        var = float(h @ self.P @ h)
+        if self.Pinf is not None:
+            var += DIFFUSE_VARIANCE * float(h @ self.Pinf @ h)
+        return float(h @ self.x), max(var, 0.0)
+
+    def is_diffuse(self, h: np.ndarray) -> bool:
+        """Whether h x still has a diffuse (never observed) component."""
+        return self.Pinf is not None and float(h @ self.Pinf @ h) > _DIFFUSE_TOL
+
+    # -- structure change --------------------------------------------------------------------------
+    def set_model(self, model: StateSpaceModel) -> None:
+        """Switch to another model between two samples, carrying every state the two share."""
+        old = {name: i for i, name in enumerate(self.model.states)}
+        pairs = [(i, old[name]) for i, name in enumerate(model.states) if name in old]
+        new_ix = np.array([p[0] for p in pairs], dtype=int)
+        old_ix = np.array([p[1] for p in pairs], dtype=int)
+        x = np.zeros(model.n)
+        P = model.P0.copy()
+        x[new_ix] = self.x[old_ix]
+        P[np.ix_(new_ix, new_ix)] = self.P[np.ix_(old_ix, old_ix)]
+        fresh = np.ones(model.n, dtype=bool)
+        fresh[new_ix] = False
+        Pinf = np.diag((model.diffuse & fresh).astype(float))
+        if self.Pinf is not None:
+            Pinf[np.ix_(new_ix, new_ix)] += self.Pinf[np.ix_(old_ix, old_ix)]
+        rank = _numerical_rank(Pinf)
+        self.model = model
+        self.x, self.P = x, 0.5 * (P + P.T)
+        self.Pinf = Pinf if rank > 0 else None
+        self._diffuse_rank = rank
+        self._steps = DiscretizationCache(model.F, model.Qc)
+        self._eye = np.eye(model.n)
+
+    # -- persistence -------------------------------------------------------------------------------
+    def snapshot(self) -> dict:
+        """Plain data: the state names, mean, covariance and diffuse part."""
+        return {
+            "t": self.t,
+            "states": list(self.model.states),
+            "x": self.x.tolist(),
+            "P": self.P.tolist(),
+            "Pinf": None if self.Pinf is None else self.Pinf.tolist(),
+            "diffuse_rank": self._diffuse_rank,
+        }
+
+    def restore(self, snap: dict) -> None:
+        """Load a :meth:`snapshot` taken with a model of the same states."""
+        if list(snap["states"]) != list(self.model.states):
+            raise ValueError("snapshot states do not match the model")
+        self.t = snap["t"]
+        self.x = np.array(snap["x"], dtype=float)
+        self.P = np.array(snap["P"], dtype=float)
+        self.Pinf = None if snap["Pinf"] is None else np.array(snap["Pinf"], dtype=float)
+        self._diffuse_rank = int(snap["diffuse_rank"])
+
+
+def _numerical_rank(M: np.ndarray) -> int:
+    """Rank of a positive semi-definite matrix, relative to its largest eigenvalue."""
+    if not M.any():
+        return 0
+    w = np.linalg.eigvalsh(M)
+    return int((w > _DIFFUSE_TOL * w.max()).sum())

@@ -1,0 +1,457 @@
+"""The wire-v1 messages: JSON models, fast parsers and encoders, key expressions.
+
+Every payload on the wire and in recordings is one JSON object (shared spec ``wire-v1.md``).
+The pydantic models below are the single statement of what is well-formed: they supply the
+JSON Schema stored with each MCAP channel, and the hot-path parsers :func:`parse_sample` and
+:func:`parse_command` run them (pydantic's Rust JSON parser is as fast as stdlib ``json``) and
+turn the first violation into a short :class:`Rejection` reason instead of raising.
+
+The engine's dataclasses (:mod:`adaptnav.types`) carry a ``vehicle``; on the wire the vehicle is
+part of the key expression, never of the payload. Encoders write compact JSON with a fixed field
+order (same value, same bytes) and raise :class:`ValueError` on a non-finite number or a negative
+variance: those are bugs upstream and must never reach the wire.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import dataclass
+from functools import cache
+from typing import Annotated, Any, NamedTuple
+
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    StrictInt,
+    StrictStr,
+    ValidationError,
+    WithJsonSchema,
+    model_validator,
+)
+
+from adaptnav.types import (
+    Command,
+    Estimate,
+    Event,
+    ParamReport,
+    ParamValue,
+    SensorKind,
+    SensorSample,
+    Truth,
+)
+
+NAME_PATTERN = r"[A-Za-z0-9_-]{1,64}"
+"""Vehicle, sensor and prefix-segment names (wire-v1 key expressions)."""
+
+_NAME = re.compile(NAME_PATTERN)
+
+
+# ---------------------------------------------------------------- field types
+
+
+def _one_axis_shorthand(v: Any) -> Any:
+    """wire-v1: a scalar is accepted as shorthand for a one-axis list."""
+    return v if isinstance(v, list | tuple) else (v,)
+
+
+def _per_axis_schema(item: dict[str, Any]) -> dict[str, Any]:
+    return {"anyOf": [item, {"type": "array", "items": item, "minItems": 1}]}
+
+
+_FiniteFloat = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+_NonNegativeFloat = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0)]
+_PositiveFloat = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0)]
+
+PerAxis = Annotated[
+    tuple[_FiniteFloat, ...],
+    BeforeValidator(_one_axis_shorthand),
+    Field(min_length=1),
+    WithJsonSchema(_per_axis_schema({"type": "number"})),
+]
+PerAxisNonNegative = Annotated[
+    tuple[_NonNegativeFloat, ...],
+    BeforeValidator(_one_axis_shorthand),
+    Field(min_length=1),
+    WithJsonSchema(_per_axis_schema({"type": "number", "minimum": 0})),
+]
+PerAxisPositive = Annotated[
+    tuple[_PositiveFloat, ...],
+    BeforeValidator(_one_axis_shorthand),
+    Field(min_length=1),
+    WithJsonSchema(_per_axis_schema({"type": "number", "exclusiveMinimum": 0})),
+]
+Name = Annotated[StrictStr, Field(pattern=f"^{NAME_PATTERN}$")]
+
+
+def _wire_config(title: str) -> ConfigDict:
+    # extra="ignore": wire-v1 grows only by optional fields, which old readers must accept.
+    return ConfigDict(title=title, frozen=True, extra="ignore")
+
+
+def _same_axis_count(model: BaseModel, fields: tuple[str, ...]) -> None:
+    counts = {name: len(getattr(model, name)) for name in fields if getattr(model, name) is not None}
+    if len(set(counts.values())) > 1:
+        raise ValueError(f"{' and '.join(counts)} differ in axis count")
+
+
+# ---------------------------------------------------------------- wire models
+
+
+class SensorSampleMessage(BaseModel):
+    """wire-v1 SensorSample: one measurement of one sensor, one number per axis."""
+
+    model_config = _wire_config("SensorSample")
+
+    t: _FiniteFloat = Field(description="sample time, s, strictly increasing per sensor")
+    kind: SensorKind = Field(description="what the sensor measures")
+    value: PerAxis = Field(description="the measurement, one per axis (m, m/s or m/s^2)")
+    seq: Annotated[StrictInt, Field(ge=0)] | None = Field(None, description="per-sensor sequence number")
+    std: PerAxisPositive | None = Field(None, description="the sensor's own 1-sigma noise claim per axis")
+
+    @model_validator(mode="after")
+    def _axes(self) -> SensorSampleMessage:
+        _same_axis_count(self, ("value", "std"))
+        return self
+
+
+class EstimateMessage(BaseModel):
+    """wire-v1 Estimate: the estimate after one accepted sample, with its predicted error variance."""
+
+    model_config = _wire_config("Estimate")
+
+    t: _FiniteFloat
+    seq: Annotated[StrictInt, Field(ge=0)]
+    position: PerAxis
+    velocity: PerAxis
+    var_position: PerAxisNonNegative
+    var_velocity: PerAxisNonNegative
+    sensors: tuple[Name, ...]
+    mode: StrictStr
+
+    @model_validator(mode="after")
+    def _axes(self) -> EstimateMessage:
+        _same_axis_count(self, ("position", "velocity", "var_position", "var_velocity"))
+        return self
+
+
+class ParamValueMessage(BaseModel):
+    """A spectral parameter with its standard error."""
+
+    model_config = _wire_config("ParamValue")
+
+    value: _FiniteFloat
+    se: _NonNegativeFloat
+
+
+class ParamReportMessage(BaseModel):
+    """wire-v1 ParamReport: ``sigma2``, ``B2``, ``gamma`` per sensor, ``C2``, ``beta`` for the motion."""
+
+    model_config = _wire_config("ParamReport")
+
+    t: _FiniteFloat
+    motion: dict[StrictStr, ParamValueMessage]
+    sensors: dict[Name, dict[StrictStr, ParamValueMessage]]
+    source: StrictStr = Field("prior", description="where the values come from, e.g. prior or estimated")
+
+
+class EventMessage(BaseModel):
+    """wire-v1 Event (``type`` is open: more types may be added)."""
+
+    model_config = _wire_config("Event")
+
+    t: _FiniteFloat
+    type: Annotated[StrictStr, Field(min_length=1)]
+    sensor: Name | None = None
+    detail: StrictStr = ""
+
+
+class CommandMessage(BaseModel):
+    """wire-v1 Command: an announced change of the operating schedule (``type`` is open)."""
+
+    model_config = _wire_config("Command")
+
+    type: Annotated[StrictStr, Field(min_length=1)]
+    sensor: Name | None = None
+    t: _FiniteFloat | None = None
+
+
+class TruthMessage(BaseModel):
+    """wire-v1 Truth: simulated ground truth (the estimator never reads it)."""
+
+    model_config = _wire_config("Truth")
+
+    t: _FiniteFloat
+    position: PerAxis
+    velocity: PerAxis
+
+    @model_validator(mode="after")
+    def _axes(self) -> TruthMessage:
+        _same_axis_count(self, ("position", "velocity"))
+        return self
+
+
+MESSAGE_MODELS: dict[str, type[BaseModel]] = {
+    "sensor": SensorSampleMessage,
+    "command": CommandMessage,
+    "estimate": EstimateMessage,
+    "params": ParamReportMessage,
+    "event": EventMessage,
+    "truth": TruthMessage,
+}
+"""The payload model of each key-expression kind that carries one."""
+
+
+@cache
+def json_schema(kind: str) -> tuple[str, bytes]:
+    """``(message name, JSON Schema as compact UTF-8 JSON)`` of the payload of topic kind ``kind``."""
+    model = MESSAGE_MODELS[kind]
+    schema = model.model_json_schema(mode="validation")
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    text = json.dumps(schema, separators=(",", ":"), sort_keys=True)
+    return str(model.model_config["title"]), text.encode()
+
+
+# ---------------------------------------------------------------- parsing (hot path)
+
+
+@dataclass(frozen=True, slots=True)
+class Rejection:
+    """Why an input payload is not a well-formed wire-v1 message; ``t`` is its time when readable."""
+
+    reason: str
+    t: float | None = None
+
+
+_FIELD_REASONS = {
+    "t": "t not a finite number",
+    "value": "value not a number or a list of numbers",
+    "seq": "seq not a non-negative integer",
+    "std": "std must be positive finite",
+    "type": "type not a non-empty string",
+    "sensor": f"sensor not a name matching {NAME_PATTERN}",
+}
+
+
+def _show(x: object) -> str:
+    text = x if isinstance(x, str) else json.dumps(x, default=str)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _reason(error: ValidationError) -> str:
+    """One short reason for the first violation, e.g. ``missing field 'value'``."""
+    first = error.errors(include_url=False)[0]
+    kind, loc = first["type"], first["loc"]
+    if kind == "json_invalid":
+        return "not JSON"
+    if kind in ("model_type", "model_attributes_type"):
+        return "not a JSON object"
+    if not loc:
+        return str(first["ctx"]["error"])
+    field = str(loc[0])
+    if kind == "missing":
+        return f"missing field '{field}'"
+    if field == "kind":
+        return f"unknown kind '{_show(first['input'])}'"
+    if field == "value" and kind == "finite_number":
+        return "non-finite value"
+    if field == "value" and kind == "too_short":
+        return "value has no axes"
+    return _FIELD_REASONS.get(field, f"bad field '{field}'")
+
+
+def _readable_t(data: bytes | str) -> float | None:
+    """The payload's ``t`` if it is a finite number (for rejections), else None."""
+    try:
+        t = json.loads(data).get("t")
+    except (ValueError, AttributeError):
+        return None
+    return float(t) if type(t) in (int, float) and math.isfinite(t) else None
+
+
+def parse_sample(data: bytes | str) -> SensorSample | Rejection:
+    """Validate one SensorSample payload (stateless checks only).
+
+    The engine does the stateful ones: ``t`` increasing per sensor, axis count per vehicle.
+    """
+    try:
+        m = SensorSampleMessage.model_validate_json(data)
+    except ValidationError as e:
+        return Rejection(_reason(e), _readable_t(data))
+    return SensorSample(m.t, m.kind, m.value, m.seq, m.std)
+
+
+def parse_command(data: bytes | str) -> Command | Rejection:
+    """Validate one Command payload."""
+    try:
+        m = CommandMessage.model_validate_json(data)
+    except ValidationError as e:
+        return Rejection(_reason(e), _readable_t(data))
+    return Command(m.type, m.sensor, m.t)
+
+
+# ---------------------------------------------------------------- decoding (non-hot path)
+
+
+def decode_estimate(data: bytes | str, vehicle: str) -> Estimate:
+    """An Estimate payload of ``vehicle``; raises pydantic's ValidationError (a ValueError) if malformed."""
+    m = EstimateMessage.model_validate_json(data)
+    return Estimate(vehicle, m.t, m.seq, m.position, m.velocity, m.var_position, m.var_velocity,
+                    m.sensors, m.mode)
+
+
+def _param_values(values: dict[str, ParamValueMessage]) -> dict[str, ParamValue]:
+    return {name: ParamValue(p.value, p.se) for name, p in values.items()}
+
+
+def decode_params(data: bytes | str, vehicle: str) -> ParamReport:
+    """A ParamReport payload of ``vehicle``; raises ValueError if malformed."""
+    m = ParamReportMessage.model_validate_json(data)
+    return ParamReport(vehicle, m.t, _param_values(m.motion),
+                       {s: _param_values(p) for s, p in m.sensors.items()}, m.source)
+
+
+def decode_event(data: bytes | str, vehicle: str) -> Event:
+    """An Event payload of ``vehicle``; raises ValueError if malformed."""
+    m = EventMessage.model_validate_json(data)
+    return Event(vehicle, m.t, m.type, m.sensor, m.detail)
+
+
+def decode_truth(data: bytes | str) -> Truth:
+    """A Truth payload; raises ValueError if malformed."""
+    m = TruthMessage.model_validate_json(data)
+    return Truth(m.t, m.position, m.velocity)
+
+
+# ---------------------------------------------------------------- encoding
+
+_dumps = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
+
+
+def _conforming(model: type[BaseModel], payload: dict[str, Any]) -> bytes:
+    """Encode ``payload`` after checking it against the wire model (raises ValueError if it does not fit)."""
+    model.model_validate(payload)
+    return _dumps(payload).encode()
+
+
+def encode_estimate(e: Estimate) -> bytes:
+    """The Estimate payload (hot path: checked by hand, not by the model, for speed)."""
+    if not (len(e.position) == len(e.velocity) == len(e.var_position) == len(e.var_velocity) > 0):
+        raise ValueError(f"estimate at t={e.t} has inconsistent axis counts")
+    if min(e.var_position) < 0 or min(e.var_velocity) < 0:
+        raise ValueError(f"estimate at t={e.t} has a negative variance")
+    return _dumps({
+        "t": e.t,
+        "seq": e.seq,
+        "position": e.position,
+        "velocity": e.velocity,
+        "var_position": e.var_position,
+        "var_velocity": e.var_velocity,
+        "sensors": e.sensors,
+        "mode": e.mode,
+    }).encode()
+
+
+def _param_payload(values: dict[str, ParamValue]) -> dict[str, dict[str, float]]:
+    return {name: {"value": values[name].value, "se": values[name].se} for name in sorted(values)}
+
+
+def encode_params(p: ParamReport) -> bytes:
+    """The ParamReport payload; parameter and sensor names sorted, so equal reports give equal bytes."""
+    return _conforming(ParamReportMessage, {
+        "t": p.t,
+        "motion": _param_payload(p.motion),
+        "sensors": {s: _param_payload(p.sensors[s]) for s in sorted(p.sensors)},
+        "source": p.source,
+    })
+
+
+def encode_event(e: Event) -> bytes:
+    """The Event payload."""
+    return _conforming(EventMessage, {"t": e.t, "type": e.type, "sensor": e.sensor, "detail": e.detail})
+
+
+def encode_sample(s: SensorSample) -> bytes:
+    """The SensorSample payload (``seq`` and ``std`` only when set)."""
+    payload: dict[str, Any] = {"t": s.t, "kind": s.kind, "value": s.value}
+    if s.seq is not None:
+        payload["seq"] = s.seq
+    if s.std is not None:
+        payload["std"] = s.std
+    return _conforming(SensorSampleMessage, payload)
+
+
+def encode_truth(truth: Truth) -> bytes:
+    """The Truth payload."""
+    return _conforming(TruthMessage, {"t": truth.t, "position": truth.position, "velocity": truth.velocity})
+
+
+def encode_command(c: Command) -> bytes:
+    """The Command payload (``sensor`` and ``t`` are written as null when unset)."""
+    return _conforming(CommandMessage, {"type": c.type, "sensor": c.sensor, "t": c.t})
+
+
+# ---------------------------------------------------------------- key expressions
+
+SENSOR_TOPIC_KINDS = ("sensor", "alive")
+"""Key-expression kinds that end with a sensor name."""
+VEHICLE_TOPIC_KINDS = ("command", "estimate", "params", "event", "truth", "state")
+"""Key-expression kinds that end with the kind itself."""
+
+
+class TopicParts(NamedTuple):
+    """A wire-v1 key expression taken apart."""
+
+    prefix: str
+    vehicle: str
+    kind: str
+    sensor: str | None
+
+
+def is_name(name: object) -> bool:
+    """Whether ``name`` is a valid vehicle, sensor or prefix-segment name."""
+    return isinstance(name, str) and _NAME.fullmatch(name) is not None
+
+
+def _valid_prefix(prefix: str) -> bool:
+    return all(is_name(segment) for segment in prefix.split("/"))
+
+
+def topic(prefix: str, vehicle: str, kind: str, sensor: str | None = None) -> str:
+    """The key expression ``<prefix>/<vehicle>/<kind>[/<sensor>]``; ValueError on a bad name or kind."""
+    if not _valid_prefix(prefix):
+        raise ValueError(f"bad prefix {prefix!r}: '/'-separated names matching {NAME_PATTERN}")
+    if not is_name(vehicle):
+        raise ValueError(f"bad vehicle name {vehicle!r}: must match {NAME_PATTERN}")
+    if kind in SENSOR_TOPIC_KINDS:
+        if not is_name(sensor):
+            raise ValueError(f"bad sensor name {sensor!r} for a {kind} topic: must match {NAME_PATTERN}")
+        return f"{prefix}/{vehicle}/{kind}/{sensor}"
+    if kind not in VEHICLE_TOPIC_KINDS:
+        raise ValueError(f"unknown topic kind {kind!r}")
+    if sensor is not None:
+        raise ValueError(f"a {kind} topic has no sensor")
+    return f"{prefix}/{vehicle}/{kind}"
+
+
+def parse_topic(key: str) -> TopicParts | None:
+    """Take a key expression apart, or None if it is not a wire-v1 one.
+
+    The prefix may have several segments. ``.../<vehicle>/sensor/<name>`` is read as a sensor
+    topic even when ``<name>`` is also a kind, so a vehicle should not be named ``sensor`` or ``alive``.
+    """
+    parts = key.split("/")
+    if len(parts) >= 4 and parts[-2] in SENSOR_TOPIC_KINDS:
+        *head, vehicle, kind, sensor = parts
+    elif len(parts) >= 3 and parts[-1] in VEHICLE_TOPIC_KINDS:
+        *head, vehicle, kind = parts
+        sensor = None
+    else:
+        return None
+    prefix = "/".join(head)
+    if not (_valid_prefix(prefix) and is_name(vehicle) and (sensor is None or is_name(sensor))):
+        return None
+    return TopicParts(prefix, vehicle, kind, sensor)

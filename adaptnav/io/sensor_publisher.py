@@ -1,0 +1,163 @@
+"""Publish a simulated vehicle's messages over Zenoh, as its sensors would.
+
+:class:`SimPublisher` connects to the daemon as a client and puts every message of a simulation
+on its wire-v1 key expression: sensor samples on ``<prefix>/<vehicle>/sensor/<sensor>``, truth on
+``<prefix>/<vehicle>/truth`` and commands on ``<prefix>/<vehicle>/command``, all with congestion
+control BLOCK and encoding ``application/json``. Each sensor holds a liveliness token
+``<prefix>/<vehicle>/alive/<sensor>`` while it is up: declared before its first sample, dropped
+after a ``sensor_off`` command for it and (optionally) after ``silence_s`` of sample time without a
+sample, declared again with its next sample. Pacing follows the sample times scaled by a real-time
+factor, or none at all (``speed=0``: as fast as the link allows).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import zenoh
+
+from adaptnav.io import messages
+from adaptnav.io.zenoh_config import client_config, open_session
+from adaptnav.types import Command, SensorSample, Truth
+
+
+class SimMessageLike(Protocol):
+    """What :func:`adaptnav.sim.simulate` yields: one timed message of one vehicle."""
+
+    @property
+    def t(self) -> float: ...
+    @property
+    def vehicle(self) -> str: ...
+    @property
+    def topic_kind(self) -> str: ...
+    @property
+    def sensor(self) -> str | None: ...
+    @property
+    def payload(self) -> SensorSample | Truth | Command: ...
+
+
+@dataclass
+class PublishStats:
+    """What one :meth:`SimPublisher.publish` call sent."""
+
+    samples: int = 0
+    truths: int = 0
+    commands: int = 0
+    tokens_dropped: int = 0
+    wall_s: float = 0.0
+    per_sensor: dict[tuple[str, str], int] = field(default_factory=dict)
+
+
+class SimPublisher:
+    """A Zenoh client that replays simulated messages onto the wire, with sensor liveliness."""
+
+    def __init__(
+        self,
+        connect: str,
+        prefix: str = "adaptnav",
+        speed: float = 0.0,
+        silence_s: float | None = None,
+    ) -> None:
+        if speed < 0:
+            raise ValueError(f"speed must be >= 0 (0 = as fast as possible), got {speed}")
+        if silence_s is not None and silence_s <= 0:
+            raise ValueError(f"silence_s must be positive, got {silence_s}")
+        self.prefix = prefix
+        self.speed = speed
+        self.silence_s = silence_s
+        self.session = open_session(client_config(connect))
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._tokens: dict[tuple[str, str], zenoh.LivelinessToken] = {}
+        self._last_sample_t: dict[tuple[str, str], float] = {}
+
+    def __enter__(self) -> SimPublisher:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+    def publish(self, sim_messages: Iterable[SimMessageLike]) -> PublishStats:
+        """Put every message on the wire in order, paced by ``speed``; returns what was sent."""
+        stats = PublishStats()
+        start_wall = time.monotonic()
+        first_t: float | None = None
+        for message in sim_messages:
+            if first_t is None:
+                first_t = message.t
+            if self.speed > 0:
+                delay = start_wall + (message.t - first_t) / self.speed - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+            if self.silence_s is not None:
+                stats.tokens_dropped += self._drop_silent(message.t)
+            self._publish_one(message, stats)
+        stats.wall_s = time.monotonic() - start_wall
+        return stats
+
+    def set_alive(self, vehicle: str, sensor: str, alive: bool) -> None:
+        """Declare or drop the liveliness token of one sensor (idempotent)."""
+        key = (vehicle, sensor)
+        if alive and key not in self._tokens:
+            token_key = messages.topic(self.prefix, vehicle, "alive", sensor)
+            self._tokens[key] = self.session.liveliness().declare_token(token_key)
+        elif not alive and key in self._tokens:
+            self._tokens.pop(key).undeclare()
+
+    def close(self) -> None:
+        """Drop every token and publisher and close the session."""
+        for token in self._tokens.values():
+            token.undeclare()
+        self._tokens.clear()
+        for publisher in self._publishers.values():
+            publisher.undeclare()
+        self._publishers.clear()
+        self.session.close()
+
+    def _publish_one(self, message: SimMessageLike, stats: PublishStats) -> None:
+        payload: Any = message.payload
+        vehicle = message.vehicle
+        if message.topic_kind == "sensor":
+            if message.sensor is None:
+                raise ValueError(f"sensor message at t={message.t} has no sensor name")
+            self.set_alive(vehicle, message.sensor, True)
+            self._put(messages.topic(self.prefix, vehicle, "sensor", message.sensor), messages.encode_sample(payload))
+            key = (vehicle, message.sensor)
+            self._last_sample_t[key] = payload.t
+            stats.samples += 1
+            stats.per_sensor[key] = stats.per_sensor.get(key, 0) + 1
+        elif message.topic_kind == "truth":
+            self._put(messages.topic(self.prefix, vehicle, "truth"), messages.encode_truth(payload))
+            stats.truths += 1
+        elif message.topic_kind == "command":
+            self._put(messages.topic(self.prefix, vehicle, "command"), messages.encode_command(payload))
+            stats.commands += 1
+            if payload.type == "sensor_off" and payload.sensor is not None:
+                self.set_alive(vehicle, payload.sensor, False)
+        else:
+            raise ValueError(f"unknown topic kind {message.topic_kind!r} at t={message.t}")
+
+    def _drop_silent(self, now: float) -> int:
+        """Drop the tokens of sensors whose last sample is more than ``silence_s`` before ``now``."""
+        assert self.silence_s is not None
+        silent = [
+            key
+            for key, last_t in self._last_sample_t.items()
+            if key in self._tokens and now - last_t > self.silence_s
+        ]
+        for vehicle, sensor in silent:
+            self.set_alive(vehicle, sensor, False)
+        return len(silent)
+
+    def _put(self, key_expr: str, data: bytes) -> None:
+        publisher = self._publishers.get(key_expr)
+        if publisher is None:
+            publisher = self.session.declare_publisher(
+                key_expr,
+                encoding=zenoh.Encoding.APPLICATION_JSON,
+                congestion_control=zenoh.CongestionControl.BLOCK,
+            )
+            self._publishers[key_expr] = publisher
+        publisher.put(data)

@@ -1,0 +1,112 @@
+"""Typed values that cross the engine boundary (no I/O, no validation here).
+
+The engine consumes :class:`SensorSample` and :class:`Command` and produces :class:`Estimate`,
+:class:`ParamReport` and :class:`Event`. Their wire form (JSON, wire-v1) lives in
+:mod:`adaptnav.io.messages`; these plain frozen dataclasses keep the hot path cheap.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+SensorKind = Literal["position", "velocity", "acceleration"]
+SENSOR_KINDS: tuple[str, ...] = ("position", "velocity", "acceleration")
+
+EventType = Literal[
+    "sensor_joined",
+    "sensor_left",
+    "fault",
+    "recovered",
+    "structure",
+    "retune",
+    "alarm",
+    "input_rejected",
+]
+
+
+@dataclass(frozen=True, slots=True)
+class SensorSample:
+    """One measurement of one sensor: ``value`` holds one number per axis (wire-v1 SensorSample)."""
+
+    t: float
+    kind: str
+    value: tuple[float, ...]
+    seq: int | None = None
+    std: tuple[float, ...] | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Command:
+    """An announced change of the operating schedule (the book's variant 2 of structure change)."""
+
+    type: str
+    sensor: str | None = None
+    t: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Estimate:
+    """The estimate right after the update with one accepted sample, with its predicted variance."""
+
+    vehicle: str
+    t: float
+    seq: int
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+    var_position: tuple[float, ...]
+    var_velocity: tuple[float, ...]
+    sensors: tuple[str, ...]
+    mode: str
+
+
+@dataclass(frozen=True, slots=True)
+class ParamValue:
+    """A parameter value with its standard error (``se`` is 0 for a configured prior)."""
+
+    value: float
+    se: float
+
+
+@dataclass(frozen=True, slots=True)
+class ParamReport:
+    """Spectral parameters in use, per sensor and for the motion model (wire-v1 ParamReport)."""
+
+    vehicle: str
+    t: float
+    motion: dict[str, ParamValue]
+    sensors: dict[str, dict[str, ParamValue]]
+    source: str = "prior"
+
+
+@dataclass(frozen=True, slots=True)
+class Event:
+    """Something the operator should know: a sensor joined or left, a fault, a rejected input, ..."""
+
+    vehicle: str
+    t: float
+    type: str
+    sensor: str | None = None
+    detail: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class Truth:
+    """Simulated ground truth of one vehicle (never read by the estimator)."""
+
+    t: float
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+
+
+Output = Estimate | ParamReport | Event
+
+
+@dataclass(slots=True)
+class Counters:
+    """Running counts an operator can read off the engine."""
+
+    accepted: int = 0
+    rejected: int = 0
+    estimates: int = 0
+    by_reason: dict[str, int] = field(default_factory=dict)

@@ -1,0 +1,163 @@
+"""The estimator of one vehicle: one independent filter per axis (the book's along-track /
+cross-track decoupling, section 2.1), sharing the vehicle's sensors and their bookkeeping."""
+
+from __future__ import annotations
+
+from adaptnav.config import EngineConfig
+from adaptnav.filters.kalman import ContinuousDiscreteKF
+from adaptnav.models.assembly import assemble
+from adaptnav.models.params import MotionParams, SensorParams
+from adaptnav.models.statespace import StateSpaceModel
+from adaptnav.structure.presence import SensorTrack
+from adaptnav.types import Estimate, Event, Output, ParamReport, ParamValue, SensorSample
+
+
+class VehicleEstimator:
+    """Routes a vehicle's samples to its axis filters and produces its outputs."""
+
+    def __init__(self, name: str, config: EngineConfig) -> None:
+        self.name = name
+        self.config = config
+        self.axis_names = config.axes_for(name)
+        self.n_axes: int | None = len(self.axis_names) if self.axis_names else None
+        self.motion: MotionParams = config.motion_for(name)
+        self.tracks: dict[str, SensorTrack] = {}
+        self.filters: list[ContinuousDiscreteKF] = []
+        self.model: StateSpaceModel | None = None
+        self.seq = 0
+        self.last_estimate: Estimate | None = None
+        self._next_params_t: float | None = None
+
+    # -- structure ---------------------------------------------------------------------------------
+    def _rebuild(self) -> None:
+        """Assemble the model for the current sensor set and hand it to every axis filter bumplessly."""
+        model = assemble(self.motion, {name: tr.params for name, tr in self.tracks.items()})
+        if not self.filters:
+            self.filters = [ContinuousDiscreteKF(model) for _ in range(self.n_axes or 1)]
+        else:
+            for f in self.filters:
+                f.set_model(model)
+        self.model = model
+
+    def join(self, sensor: str, kind: str, t: float) -> list[Output]:
+        """A sensor seen for the first time: add its error blocks to the model."""
+        params = self.config.sensor_for(self.name, sensor, kind)
+        self.tracks[sensor] = SensorTrack(sensor, params)
+        self._rebuild()
+        return [
+            Event(self.name, t, "sensor_joined", sensor, f"{kind} sensor, sigma2={params.sigma2:g}"),
+            Event(self.name, t, "structure", sensor, "filter uses " + ", ".join(self.sensors_in_use())),
+        ]
+
+    def set_params(self, motion: MotionParams | None = None, sensors: dict[str, SensorParams] | None = None,
+                   t: float | None = None, reason: str = "new parameters") -> list[Output]:
+        """Retune: new parameter values take effect from the next sample, without a jump of the state."""
+        if motion is not None:
+            self.motion = motion
+        for name, params in (sensors or {}).items():
+            if name in self.tracks:
+                self.tracks[name].params = params
+        if self.filters:
+            self._rebuild()
+        stamp = t if t is not None else (self.filters[0].t if self.filters and self.filters[0].t else 0.0)
+        return [Event(self.name, stamp, "retune", None, reason), self.param_report(stamp)]
+
+    def sensors_in_use(self) -> list[str]:
+        return [name for name, tr in self.tracks.items() if tr.in_use]
+
+    def mode(self) -> str:
+        kinds = {self.tracks[s].kind for s in self.sensors_in_use()}
+        if not kinds:
+            return "memory"
+        if self.model is not None and any(f.is_diffuse(self.model.position) for f in self.filters):
+            return "initializing"
+        if "position" in kinds:
+            return "normal"
+        return "dead_reckoning"
+
+    # -- data --------------------------------------------------------------------------------------
+    def process(self, sensor: str, sample: SensorSample, gate: float | None) -> list[Output]:
+        """Predict every axis to the sample time and update with it; returns the estimate and events."""
+        track = self.tracks[sensor]
+        outputs: list[Output] = []
+        model = self.model
+        assert model is not None
+        if track.in_use:
+            m = model.measurements[sensor]
+            interval = track.interval(sample.t)
+            for axis, (f, z) in enumerate(zip(self.filters, sample.value, strict=True)):
+                f.predict(sample.t)
+                if m.integrator is not None:
+                    if interval is not None and interval > 0.0:
+                        res = f.update(m.h, z * interval, 0.0, gate)
+                    else:
+                        res = None
+                    f.reset_state(m.integrator)
+                elif interval is not None and interval > 0.0:
+                    res = f.update(m.h, z, m.sigma2 / interval, gate)
+                else:
+                    res = None
+                if res is not None and not res.applied and res.variance > 0.0:
+                    outputs.append(Event(self.name, sample.t, "alarm", sensor,
+                                         f"axis {axis}: innovation {res.normalized:+.1f} sigma, sample not used"))
+        else:
+            for f in self.filters:
+                f.predict(sample.t)
+        track.accept(sample.t)
+        outputs.insert(0, self.estimate(sample.t))
+        if self._next_params_t is None or sample.t >= self._next_params_t:
+            outputs.append(self.param_report(sample.t))
+        return outputs
+
+    def estimate(self, t: float) -> Estimate:
+        model = self.model
+        assert model is not None
+        pos = [f.output(model.position) for f in self.filters]
+        vel = [f.output(model.velocity) for f in self.filters]
+        self.seq += 1
+        est = Estimate(
+            vehicle=self.name, t=t, seq=self.seq,
+            position=tuple(p[0] for p in pos), velocity=tuple(v[0] for v in vel),
+            var_position=tuple(p[1] for p in pos), var_velocity=tuple(v[1] for v in vel),
+            sensors=tuple(self.sensors_in_use()), mode=self.mode(),
+        )
+        self.last_estimate = est
+        return est
+
+    def param_report(self, t: float) -> ParamReport:
+        """The parameters in use: configured priors (standard error 0 means 'not estimated')."""
+        self._next_params_t = t + self.config.params_interval
+        m = self.motion
+        motion = {"C2": ParamValue(m.C2, 0.0), "beta": ParamValue(m.beta, 0.0)}
+        if m.has_acceleration:
+            motion |= {"A2": ParamValue(m.A2, 0.0), "alpha": ParamValue(m.alpha, 0.0)}
+        sensors = {
+            name: {"sigma2": ParamValue(tr.params.sigma2, 0.0), "B2": ParamValue(tr.params.B2, 0.0),
+                   "gamma": ParamValue(tr.params.gamma, 0.0)}
+            for name, tr in self.tracks.items()
+        }
+        return ParamReport(self.name, t, motion, sensors, source="prior")
+
+    # -- introspection -----------------------------------------------------------------------------
+    def state(self) -> dict:
+        est = self.last_estimate
+        return {
+            "vehicle": self.name,
+            "axes": list(self.axis_names) if self.axis_names else self.n_axes,
+            "estimate": None if est is None else {
+                "t": est.t, "seq": est.seq, "position": list(est.position), "velocity": list(est.velocity),
+                "var_position": list(est.var_position), "var_velocity": list(est.var_velocity),
+                "sensors": list(est.sensors), "mode": est.mode,
+            },
+            "motion": self.motion.model_dump(),
+            "sensors": {
+                name: {"params": tr.params.model_dump(), "in_use": tr.in_use, "commanded_on": tr.commanded_on,
+                       "alive": tr.alive, "samples": tr.samples, "last_t": tr.last_t}
+                for name, tr in self.tracks.items()
+            },
+            "states": list(self.model.states) if self.model else [],
+            "mode": self.mode(),
+        }
+
+    def snapshot(self) -> dict:
+        return {**self.state(), "filters": [f.snapshot() for f in self.filters], "seq": self.seq}
