@@ -33,7 +33,8 @@ from types import FrameType
 
 import zenoh
 
-from adaptnav.engine import Engine, EngineConfig
+from adaptnav.config import EngineConfig
+from adaptnav.engine import Engine
 from adaptnav.io import messages
 from adaptnav.io.mcap_io import RecordingWriter, seconds_to_ns
 from adaptnav.io.rerun_log import RerunLogger
@@ -289,17 +290,19 @@ def run_serve(args: Namespace) -> int:
 
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, request_stop)
+    engine = Engine(config)
+    axes = {vehicle: v.axes for vehicle, v in engine.config.vehicles.items() if v.axes}
     with ExitStack() as stack:
         rerun = None
         if args.rrd or args.rerun_url:
-            rerun = RerunLogger(recording_id=f"adaptnavd-{time.strftime('%Y%m%dT%H%M%S')}")
+            rerun = RerunLogger(recording_id=f"adaptnavd-{time.strftime('%Y%m%dT%H%M%S')}", axes=axes)
             stack.callback(rerun.close)
             if args.rrd:
                 rerun.save(args.rrd)
             if args.rerun_url:
                 rerun.connect_grpc(args.rerun_url)
-        recorder = stack.enter_context(RecordingWriter(args.record)) if args.record else None
-        daemon = Daemon(Engine(config), listen, args.prefix, rerun=rerun, recorder=recorder)
+        recorder = stack.enter_context(RecordingWriter(args.record, axes=axes)) if args.record else None
+        daemon = Daemon(engine, listen, args.prefix, rerun=rerun, recorder=recorder)
         try:
             daemon.start()
         except zenoh.ZError as exc:

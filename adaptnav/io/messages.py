@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import math
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
 from typing import Annotated, Any, NamedTuple
@@ -37,6 +38,7 @@ from adaptnav.types import (
     Command,
     Estimate,
     Event,
+    Output,
     ParamReport,
     ParamValue,
     SensorKind,
@@ -393,6 +395,19 @@ def encode_command(c: Command) -> bytes:
     """The Command payload (``sensor`` and ``t`` are written as null when unset)."""
     return _conforming(CommandMessage, {"type": c.type, "sensor": c.sensor, "t": c.t})
 
+
+
+_OUTPUT_ENCODERS: dict[type, tuple[str, Callable[[Any], bytes]]] = {
+    Estimate: ("estimate", encode_estimate),
+    ParamReport: ("params", encode_params),
+    Event: ("event", encode_event),
+}
+
+
+def encode_output(output: Output) -> tuple[str, bytes]:
+    """``(topic kind, payload)`` of an engine output: ``estimate``, ``params`` or ``event``."""
+    kind, encode = _OUTPUT_ENCODERS[type(output)]
+    return kind, encode(output)
 
 # ---------------------------------------------------------------- key expressions
 

@@ -123,7 +123,8 @@ class SimPublisher:
             if message.sensor is None:
                 raise ValueError(f"sensor message at t={message.t} has no sensor name")
             self.set_alive(vehicle, message.sensor, True)
-            self._put(messages.topic(self.prefix, vehicle, "sensor", message.sensor), messages.encode_sample(payload))
+            key_expr = messages.topic(self.prefix, vehicle, "sensor", message.sensor)
+            self._put(key_expr, messages.encode_sample(payload))
             key = (vehicle, message.sensor)
             self._last_sample_t[key] = payload.t
             stats.samples += 1

@@ -1,0 +1,141 @@
+"""The I/O-free engine: one estimate per accepted sample, rejections, commands, several vehicles."""
+
+import math
+
+import numpy as np
+import pytest
+
+from adaptnav.config import EngineConfig
+from adaptnav.engine import Engine
+from adaptnav.models import MotionParams, SensorParams
+from adaptnav.types import Command, Estimate, Event, ParamReport, SensorSample
+
+
+def _estimates(outputs):
+    return [o for o in outputs if isinstance(o, Estimate)]
+
+
+def _events(outputs, kind=None):
+    return [o for o in outputs if isinstance(o, Event) and (kind is None or o.type == kind)]
+
+
+def test_every_accepted_sample_gives_exactly_one_estimate_at_its_time():
+    e = Engine()
+    for k in range(50):
+        out = e.feed("v1", "gnss", SensorSample(k * 0.5, "position", (float(k), -float(k))))
+        (est,) = _estimates(out)
+        assert est.t == k * 0.5 and est.seq == k + 1
+        assert len(est.position) == 2 and all(math.isfinite(x) for x in est.var_position)
+    assert est.sensors == ("gnss",)
+
+
+@pytest.mark.parametrize(
+    ("sample", "reason"),
+    [
+        (SensorSample(1.0, "position", (float("nan"),)), "non-finite"),
+        (SensorSample(float("inf"), "position", (1.0,)), "t is not"),
+        (SensorSample(1.0, "altitude", (1.0,)), "unknown kind"),
+        (SensorSample(1.0, "position", (1.0, 2.0)), "axes"),
+        (SensorSample(0.5, "position", (1.0,)), "not after"),
+        (SensorSample(2.0, "velocity", (1.0,)), "kind"),
+    ],
+)
+def test_bad_samples_are_rejected_without_losing_what_was_accepted(sample, reason):
+    e = Engine()
+    e.feed("v1", "gnss", SensorSample(0.5, "position", (10.0,)))
+    before = e.state("v1")["estimate"]
+    out = e.feed("v1", "gnss", sample)
+    assert _estimates(out) == []
+    (ev,) = _events(out, "input_rejected")
+    assert reason in ev.detail and ev.sensor == "gnss"
+    assert e.state("v1")["estimate"] == before
+    (est,) = _estimates(e.feed("v1", "gnss", SensorSample(3.0, "position", (11.0,))))
+    assert est.seq == 2 and e.counters.rejected == 1
+
+
+def test_vehicles_are_independent():
+    e = Engine()
+    for k in range(20):
+        e.feed("a", "p", SensorSample(float(k), "position", (100.0 + k,)))
+        e.feed("b", "p", SensorSample(float(k), "position", (-50.0,)))
+    a, b = e.state("a")["estimate"], e.state("b")["estimate"]
+    assert a["position"][0] == pytest.approx(119.0, abs=2.0)
+    assert b["position"][0] == pytest.approx(-50.0, abs=2.0)
+    assert a["seq"] == b["seq"] == 20
+
+
+def test_sensor_off_command_stops_its_use_and_dead_reckoning_takes_over():
+    cfg = EngineConfig(sensors={"p": SensorParams(kind="position", sigma2=100.0),
+                                "v": SensorParams(kind="velocity", sigma2=0.01)})
+    e = Engine(cfg)
+    for k in range(100):
+        e.feed("v1", "p", SensorSample(k * 1.0, "position", (2.0 * k,)))
+        e.feed("v1", "v", SensorSample(k * 1.0 + 0.5, "velocity", (2.0,)))
+    out = e.command("v1", Command("sensor_off", "p", 100.0))
+    assert _events(out, "structure")
+    vars_ = []
+    for k in range(100, 200):
+        (est,) = _estimates(e.feed("v1", "p", SensorSample(k * 1.0, "position", (1e5,))))
+        assert est.sensors == ("v",) and est.mode == "dead_reckoning"
+        (est,) = _estimates(e.feed("v1", "v", SensorSample(k * 1.0 + 0.5, "velocity", (2.0,))))
+        vars_.append(est.var_position[0])
+    assert est.position[0] == pytest.approx(2.0 * 199.5, abs=5.0)  # the wild positions were not used
+    assert np.all(np.diff(vars_) > 0)  # dead reckoning: the variance grows (8.23)
+    e.command("v1", Command("sensor_on", "p", 200.0))
+    (est,) = _estimates(e.feed("v1", "p", SensorSample(200.0, "position", (400.0,))))
+    assert est.sensors == ("p", "v") and est.mode == "normal"
+
+
+def test_unknown_command_and_unknown_sensor_are_rejected():
+    e = Engine()
+    assert _events(e.command("v1", Command("explode")), "input_rejected")
+    assert _events(e.command("v1", Command("sensor_off", "ghost")), "input_rejected")
+
+
+def test_liveliness_loss_is_a_sensor_left_event_and_drops_the_sensor():
+    e = Engine()
+    e.feed("v1", "p", SensorSample(0.0, "position", (0.0,)))
+    (ev,) = e.sensor_alive("v1", "p", False, 1.0)
+    assert ev.type == "sensor_left"
+    (est,) = _estimates(e.feed("v1", "p", SensorSample(2.0, "position", (0.0,))))
+    assert est.sensors == () and est.mode == "memory"
+
+
+def test_an_outlier_is_not_used_and_raises_an_alarm():
+    e = Engine(EngineConfig(sensors={"p": SensorParams(kind="position", sigma2=100.0)}))
+    for k in range(60):
+        e.feed("v1", "p", SensorSample(float(k), "position", (0.0,)))
+    out = e.feed("v1", "p", SensorSample(60.0, "position", (1e6,)))
+    (est,) = _estimates(out)
+    assert abs(est.position[0]) < 50.0
+    assert _events(out, "alarm")
+
+
+def test_parameters_change_between_two_samples_without_a_jump():
+    e = Engine()
+    for k in range(30):
+        e.feed("v1", "p", SensorSample(float(k), "position", (3.0 * k,)))
+    before = e.state("v1")["estimate"]
+    out = e.set_params("v1", motion=MotionParams(C2=400.0), sensors={"p": SensorParams(kind="position", sigma2=1e4)},
+                       t=29.0)
+    assert _events(out, "retune") and any(isinstance(o, ParamReport) and o.motion["C2"].value == 400.0 for o in out)
+    assert e.state("v1")["estimate"] == before
+    assert e.state("v1")["sensors"]["p"]["params"]["sigma2"] == 1e4
+
+
+def test_params_are_reported_at_the_configured_interval():
+    e = Engine(EngineConfig(params_interval=5.0))
+    reports = []
+    for k in range(21):
+        reports += [o for o in e.feed("v1", "p", SensorSample(float(k), "position", (0.0,)))
+                    if isinstance(o, ParamReport)]
+    assert [r.t for r in reports] == [0.0, 5.0, 10.0, 15.0, 20.0]
+    assert reports[0].sensors["p"]["sigma2"].value == 1e6
+
+
+def test_snapshot_is_plain_data():
+    import json
+
+    e = Engine()
+    e.feed("v1", "p", SensorSample(0.0, "position", (1.0,)))
+    json.dumps(e.snapshot())
