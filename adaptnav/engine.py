@@ -4,8 +4,10 @@ It never touches Zenoh, files, threads or the wall clock (DESIGN principle 1): t
 replay, tests and benchmarks all drive this same object, so replay is deterministic. Several vehicles
 run side by side; each has one independent estimator per axis (:mod:`adaptnav.vehicle`).
 
-Inputs are checked where they enter (DESIGN principle 6): a sample that cannot be used becomes an
-``input_rejected`` event and a counter, never an exception, and nothing already accepted is lost.
+Inputs are checked where they enter (DESIGN principle 6): a malformed sample becomes an
+``input_rejected`` event and a counter, never an exception, and nothing already accepted is lost. A
+well-formed sample always gets its estimate, even when it cannot be used (an outlier, or a kind that
+contradicts its sensor's): it is then left out of the update and an ``alarm`` event says why.
 """
 
 from __future__ import annotations
@@ -46,7 +48,10 @@ class Engine:
             v.n_axes = len(sample.value)
         if sensor not in v.tracks:
             outputs += v.join(sensor, sample.kind, sample.t)
-        outputs += v.process(sensor, sample, self.config.gate_sigma)
+        if v.tracks[sensor].kind == sample.kind:
+            outputs += v.process(sensor, sample, self.config.gate_sigma)
+        else:
+            outputs += v.process_unusable(sensor, sample, f"kind {sample.kind!r}, sensor is {v.tracks[sensor].kind!r}")
         self.counters.accepted += 1
         self.counters.estimates += 1
         return outputs
@@ -57,14 +62,7 @@ class Engine:
         if v.n_axes is not None and len(sample.value) != v.n_axes:
             return f"{len(sample.value)} axes, vehicle has {v.n_axes}"
         track = v.tracks.get(sensor)
-        if track is None:
-            configured = v.config.sensor_for(v.name, sensor, sample.kind)
-            if configured.kind != sample.kind:
-                return f"kind {sample.kind!r}, configured as {configured.kind!r}"
-            return None
-        if track.kind != sample.kind:
-            return f"kind {sample.kind!r}, sensor is {track.kind!r}"
-        if track.last_t is not None and not sample.t > track.last_t:
+        if track is not None and track.last_t is not None and not sample.t > track.last_t:
             return f"t={sample.t!r} not after the sensor's previous sample t={track.last_t!r}"
         return None
 
@@ -97,6 +95,7 @@ class Engine:
             if track.commanded_on == on:
                 return []
             track.commanded_on = on
+            v.structure_changed()
             return [Event(vehicle, t, "structure", command.sensor,
                           f"{command.type} by command; filter uses " + (", ".join(v.sensors_in_use()) or "nothing"))]
         return self.reject(vehicle, command.sensor, t, f"unknown command {command.type!r}")
@@ -111,6 +110,7 @@ class Engine:
         if track.alive == alive:
             return []
         track.alive = alive
+        v.structure_changed()
         kind = "sensor_joined" if alive else "sensor_left"
         return [Event(vehicle, stamp, kind, sensor, "liveliness; filter uses " + (", ".join(v.sensors_in_use()) or "nothing"))]
 

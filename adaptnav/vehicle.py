@@ -3,6 +3,8 @@ cross-track decoupling, section 2.1), sharing the vehicle's sensors and their bo
 
 from __future__ import annotations
 
+import numpy as np
+
 from adaptnav.config import EngineConfig
 from adaptnav.filters.kalman import ContinuousDiscreteKF
 from adaptnav.models.assembly import assemble
@@ -27,6 +29,9 @@ class VehicleEstimator:
         self.seq = 0
         self.last_estimate: Estimate | None = None
         self._next_params_t: float | None = None
+        self._in_use: tuple[str, ...] = ()
+        self._hv = np.zeros(0)
+        self._steady_mode = "memory"
 
     # -- structure ---------------------------------------------------------------------------------
     def _rebuild(self) -> None:
@@ -38,10 +43,21 @@ class VehicleEstimator:
             for f in self.filters:
                 f.set_model(model)
         self.model = model
+        assert model.states[0] == "s", "the coordinate is state 0 of every model"
+        self._hv = model.velocity
+        self.structure_changed()
+
+    def structure_changed(self) -> None:
+        """Call after a sensor joins, is switched, or its liveliness changes."""
+        self._in_use = tuple(name for name, tr in self.tracks.items() if tr.in_use)
+        kinds = {self.tracks[s].kind for s in self._in_use}
+        self._steady_mode = "memory" if not kinds else "normal" if "position" in kinds else "dead_reckoning"
 
     def join(self, sensor: str, kind: str, t: float) -> list[Output]:
-        """A sensor seen for the first time: add its error blocks to the model."""
+        """A sensor seen for the first time: add its error blocks to the model (its configured kind
+        wins over the sample's)."""
         params = self.config.sensor_for(self.name, sensor, kind)
+        kind = params.kind
         self.tracks[sensor] = SensorTrack(sensor, params)
         self._rebuild()
         return [
@@ -62,65 +78,67 @@ class VehicleEstimator:
         stamp = t if t is not None else (self.filters[0].t if self.filters and self.filters[0].t else 0.0)
         return [Event(self.name, stamp, "retune", None, reason), self.param_report(stamp)]
 
-    def sensors_in_use(self) -> list[str]:
-        return [name for name, tr in self.tracks.items() if tr.in_use]
+    def sensors_in_use(self) -> tuple[str, ...]:
+        return self._in_use
 
     def mode(self) -> str:
-        kinds = {self.tracks[s].kind for s in self.sensors_in_use()}
-        if not kinds:
-            return "memory"
-        if self.model is not None and any(f.is_diffuse(self.model.position) for f in self.filters):
+        """``normal`` with a position sensor in use, ``dead_reckoning`` with only velocity or inertial
+        ones, ``memory`` with none (ch. 5), ``initializing`` while the coordinate is still diffuse."""
+        if self._in_use and self.model is not None and any(
+            f.Pinf is not None and f.is_diffuse(self.model.position) for f in self.filters
+        ):
             return "initializing"
-        if "position" in kinds:
-            return "normal"
-        return "dead_reckoning"
+        return self._steady_mode
 
     # -- data --------------------------------------------------------------------------------------
     def process(self, sensor: str, sample: SensorSample, gate: float | None) -> list[Output]:
         """Predict every axis to the sample time and update with it; returns the estimate and events."""
         track = self.tracks[sensor]
-        outputs: list[Output] = []
-        model = self.model
-        assert model is not None
+        t = sample.t
+        events: list[Output] = []
         if track.in_use:
-            m = model.measurements[sensor]
-            interval = track.interval(sample.t)
+            m = self.model.measurements[sensor]  # type: ignore[union-attr]
+            interval = track.interval(t)
+            usable = interval is not None and interval > 0.0
             for axis, (f, z) in enumerate(zip(self.filters, sample.value, strict=True)):
-                f.predict(sample.t)
+                f.predict(t)
+                res = None
                 if m.integrator is not None:
-                    if interval is not None and interval > 0.0:
+                    if usable:
                         res = f.update(m.h, z * interval, 0.0, gate)
-                    else:
-                        res = None
                     f.reset_state(m.integrator)
-                elif interval is not None and interval > 0.0:
+                elif usable:
                     res = f.update(m.h, z, m.sigma2 / interval, gate)
-                else:
-                    res = None
                 if res is not None and not res.applied and res.variance > 0.0:
-                    outputs.append(Event(self.name, sample.t, "alarm", sensor,
-                                         f"axis {axis}: innovation {res.normalized:+.1f} sigma, sample not used"))
+                    events.append(Event(self.name, t, "alarm", sensor,
+                                        f"axis {axis}: innovation {res.normalized:+.1f} sigma, sample not used"))
         else:
             for f in self.filters:
-                f.predict(sample.t)
-        track.accept(sample.t)
-        outputs.insert(0, self.estimate(sample.t))
+                f.predict(t)
+        track.accept(t)
+        outputs: list[Output] = [self.estimate(t), *events]
         if self._next_params_t is None or sample.t >= self._next_params_t:
             outputs.append(self.param_report(sample.t))
         return outputs
 
+    def process_unusable(self, sensor: str, sample: SensorSample, why: str) -> list[Output]:
+        """A well-formed sample the filter must not use: predict only, estimate, and an alarm the
+        first time it happens to this sensor."""
+        track = self.tracks[sensor]
+        for f in self.filters:
+            f.predict(sample.t)
+        track.accept(sample.t)
+        outputs: list[Output] = [self.estimate(sample.t)]
+        if not track.unusable_reported:
+            track.unusable_reported = True
+            outputs.append(Event(self.name, sample.t, "alarm", sensor, f"{why}: its samples are not used"))
+        return outputs
+
     def estimate(self, t: float) -> Estimate:
-        model = self.model
-        assert model is not None
-        pos = [f.output(model.position) for f in self.filters]
-        vel = [f.output(model.velocity) for f in self.filters]
+        hv = self._hv
+        pos, vel, var_pos, var_vel = zip(*[f.position_velocity(hv) for f in self.filters], strict=True)
         self.seq += 1
-        est = Estimate(
-            vehicle=self.name, t=t, seq=self.seq,
-            position=tuple(p[0] for p in pos), velocity=tuple(v[0] for v in vel),
-            var_position=tuple(p[1] for p in pos), var_velocity=tuple(v[1] for v in vel),
-            sensors=tuple(self.sensors_in_use()), mode=self.mode(),
-        )
+        est = Estimate(self.name, t, self.seq, pos, vel, var_pos, var_vel, self._in_use, self.mode())
         self.last_estimate = est
         return est
 

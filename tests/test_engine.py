@@ -37,7 +37,6 @@ def test_every_accepted_sample_gives_exactly_one_estimate_at_its_time():
         (SensorSample(1.0, "altitude", (1.0,)), "unknown kind"),
         (SensorSample(1.0, "position", (1.0, 2.0)), "axes"),
         (SensorSample(0.5, "position", (1.0,)), "not after"),
-        (SensorSample(2.0, "velocity", (1.0,)), "kind"),
     ],
 )
 def test_bad_samples_are_rejected_without_losing_what_was_accepted(sample, reason):
@@ -51,6 +50,19 @@ def test_bad_samples_are_rejected_without_losing_what_was_accepted(sample, reaso
     assert e.state("v1")["estimate"] == before
     (est,) = _estimates(e.feed("v1", "gnss", SensorSample(3.0, "position", (11.0,))))
     assert est.seq == 2 and e.counters.rejected == 1
+
+
+def test_a_sample_contradicting_its_sensors_kind_gets_an_estimate_but_is_not_used():
+    e = Engine()
+    for k in range(10):
+        e.feed("v1", "gnss", SensorSample(float(k), "position", (10.0,)))
+    out = e.feed("v1", "gnss", SensorSample(10.0, "velocity", (500.0,)))
+    (est,) = _estimates(out)
+    assert est.t == 10.0 and abs(est.velocity[0]) < 5.0
+    (alarm,) = _events(out, "alarm")
+    assert "kind 'velocity'" in alarm.detail
+    out = e.feed("v1", "gnss", SensorSample(11.0, "velocity", (500.0,)))
+    assert len(_estimates(out)) == 1 and not _events(out)  # reported once
 
 
 def test_vehicles_are_independent():

@@ -35,7 +35,10 @@ def _log_run(path: Path, batch_rows: int = 2048) -> dict[str, list]:
         run["truth"].append(truth)
         samples = [
             ("gps", SensorSample(t, "position", tuple(p + 10.0 * rng.normal() for p in truth.position))),
-            ("log", SensorSample(t + DT / 2, "velocity", tuple(v + 0.5 * rng.normal() for v in truth.velocity))),
+            (
+                "log",
+                SensorSample(t + DT / 2, "velocity", tuple(v + 0.5 * rng.normal() for v in truth.velocity)),
+            ),
         ]
         for sensor, sample in samples:
             outputs = engine.feed("v1", sensor, sample)
@@ -87,6 +90,10 @@ def test_row_counts(logged: tuple[Path, dict[str, list]]) -> None:
         assert len(_rows(df, f"/v1/{axis}/position/gps:Scalars:scalars")) == N_STEPS
         assert len(_rows(df, f"/v1/{axis}/velocity/log:Scalars:scalars")) == N_STEPS
         assert len(_rows(df, f"/v1/{axis}/position/truth:Scalars:scalars")) == N_STEPS
+    params = np.array(_rows(df, "/v1/params/gps/sigma2:Scalars:scalars"))
+    assert len(run["params"]) >= 1
+    reported = [(p.sensors["gps"]["sigma2"].value, p.sensors["gps"]["sigma2"].se) for p in run["params"]]
+    np.testing.assert_allclose(params, [(v - 2 * se, v, v + 2 * se) for v, se in reported])
     texts = [cell[0] for cell in _rows(df, "/v1/events:TextLog:text")]
     assert len(texts) == len(run["events"])
     assert texts[-1] == "input_rejected gps: not JSON"
@@ -143,9 +150,36 @@ def test_blueprint_lays_out_every_vehicle_and_axis(tmp_path: Path) -> None:
     path = save_blueprint(tmp_path / "adaptnav.rbl", ["v1", "v2"], ["along", "cross"])
     reader = RrdReader(path)
     assert [b.application_id for b in reader.blueprints()] == ["adaptnav"]
-    summary = reader.store(store=reader.blueprints()[0]).summary()
-    for origin in ("/v1/along/position", "/v2/cross/velocity", "/v1/events", "/v2/params"):
-        assert origin in summary
+    df = reader.store(store=reader.blueprints()[0]).stream().collect().reader(index="blueprint").to_pandas()
+    origins = {
+        cell[0]
+        for column in df.columns
+        if column.endswith("ViewBlueprint:space_origin")
+        for cell in df[column]
+        if cell is not None
+    }
+    expected = {
+        origin
+        for v in ("v1", "v2")
+        for origin in (
+            f"/{v}/along/position",
+            f"/{v}/along/velocity",
+            f"/{v}/cross/position",
+            f"/{v}/cross/velocity",
+            f"/{v}",
+            f"/{v}/params",
+            f"/{v}/events",
+        )
+    }
+    assert origins == expected
+    queries = {
+        tuple(cell)
+        for column in df.columns
+        if column.endswith("ViewContents:query")
+        for cell in df[column]
+        if cell is not None
+    }
+    assert ("+ /v2/along/variance/**", "+ /v2/cross/variance/**") in queries
     with pytest.raises(ValueError, match="vehicle"):
         build_blueprint([], ["x"])
     with pytest.raises(ValueError, match="axis"):

@@ -37,14 +37,16 @@ class DiscretizationCache:
         self._F = F
         self._Qc = Qc
         self._size = size
-        self._cache: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+        self._cache: OrderedDict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = OrderedDict()
 
-    def step(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    def step(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(Phi, Phi^T as a contiguous array, Qd) for a step of ``dt`` seconds."""
         key = round(dt * 1e9)
         hit = self._cache.get(key)
         if hit is not None:
             return hit
-        hit = van_loan(self._F, self._Qc, key * 1e-9)
+        Phi, Qd = van_loan(self._F, self._Qc, key * 1e-9)
+        hit = (Phi, np.ascontiguousarray(Phi.T), Qd)
         self._cache[key] = hit
         if len(self._cache) > self._size:
             self._cache.popitem(last=False)

@@ -2,8 +2,9 @@
 
 * Prediction between any two sample times with the exact Van Loan step (irregular, asynchronous
   samples from any number of sensors).
-* Scalar (sequential) updates in Joseph form, so the covariance stays symmetric positive
-  semi-definite (DESIGN principle 5).
+* Scalar (sequential) updates: the optimal-gain update as an exactly symmetric rank-one downdate,
+  the diffuse updates in Joseph form, and a symmetrised prediction, so the covariance stays
+  symmetric positive semi-definite (DESIGN principle 5).
 * Exact diffuse initialisation (Koopman's two-part covariance P + kappa P_inf, kappa -> infinity) for
   the book's unbiasedness conditions C_i -> infinity (3.2): the time-varying filter then reproduces the
   book's unbiased kernels, e.g. the growing-window line fit (6.66) with D = 4 sigma^2/t (6.32).
@@ -71,20 +72,24 @@ class ContinuousDiscreteKF:
         dt = t - self.t
         if dt <= 0.0:
             return
-        Phi, Qd = self._steps.step(dt)
-        self.x = Phi @ self.x
-        self.P = Phi @ self.P @ Phi.T + Qd
+        Phi, PhiT, Qd = self._steps.step(dt)
+        self.x = Phi.dot(self.x)
+        P = Phi.dot(self.P).dot(PhiT)
+        P += P.T
+        P *= 0.5
+        P += Qd
+        self.P = P
         if self.Pinf is not None:
-            self.Pinf = Phi @ self.Pinf @ Phi.T
+            self.Pinf = Phi @ self.Pinf @ PhiT
         self.t = t
 
     # -- measurement update ------------------------------------------------------------------------
     def update(self, h: np.ndarray, z: float, r: float, gate: float | None = None) -> UpdateResult:
         """Condition on z = h x + v, Var v = r. With ``gate``, an innovation beyond ``gate`` predicted
         standard deviations is not applied (an outlier, reported in the result)."""
-        PH = self.P @ h
-        S = float(h @ PH) + r
-        innovation = z - float(h @ self.x)
+        PH = self.P.dot(h)
+        S = float(PH.dot(h)) + r
+        innovation = z - float(self.x.dot(h))
         if self.Pinf is not None:
             Minf = self.Pinf @ h
             Finf = float(h @ Minf)
@@ -102,12 +107,15 @@ class ContinuousDiscreteKF:
             return UpdateResult(innovation, S, False)
         if gate is not None and innovation * innovation > gate * gate * S:
             return UpdateResult(innovation, S, False)
-        K = PH / S
-        self.x = self.x + K * innovation
-        self._joseph(K, h, r)
+        # Optimal gain K = PH/S: P - K S K^T = P - b b^T with b = PH/sqrt(S), a rank-one downdate that
+        # is exactly symmetric in floating point and equals the Joseph form at this gain.
+        self.x = self.x + PH * (innovation / S)
+        b = PH * (1.0 / S**0.5)
+        self.P = self.P - b[:, None] * b
         return UpdateResult(innovation, S, True)
 
     def _joseph(self, K: np.ndarray, h: np.ndarray, r: float) -> None:
+        """Joseph-form update (I - K h^T) P (I - K h^T)^T + r K K^T, valid for any gain K."""
         A = self._eye - np.outer(K, h)
         P = A @ self.P @ A.T
         if r:
@@ -124,6 +132,17 @@ class ContinuousDiscreteKF:
             self.Pinf[:, index] = 0.0
 
     # -- outputs -----------------------------------------------------------------------------------
+    def position_velocity(self, hv: np.ndarray) -> tuple[float, float, float, float]:
+        """Coordinate (state 0), velocity (row ``hv``) and their error variances, never negative."""
+        P = self.P
+        var_s = float(P[0, 0])
+        var_v = float(hv.dot(P.dot(hv)))
+        if self.Pinf is not None:
+            var_s += DIFFUSE_VARIANCE * float(self.Pinf[0, 0])
+            var_v += DIFFUSE_VARIANCE * float(hv.dot(self.Pinf.dot(hv)))
+        x = self.x
+        return float(x[0]), float(x.dot(hv)), max(var_s, 0.0), max(var_v, 0.0)
+
     def output(self, h: np.ndarray) -> tuple[float, float]:
         """Mean and error variance of the linear functional h x (never negative)."""
         var = float(h @ self.P @ h)
@@ -188,3 +207,4 @@ def _numerical_rank(M: np.ndarray) -> int:
         return 0
     w = np.linalg.eigvalsh(M)
     return int((w > _DIFFUSE_TOL * w.max()).sum())
+

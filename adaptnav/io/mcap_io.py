@@ -71,15 +71,15 @@ class RecordingWriter:
 
     def __init__(self, path: str | os.PathLike[str], library: str = f"adaptnav {__version__}",
                  axes: Mapping[str, Sequence[str]] | None = None) -> None:
-        self._file: IO[bytes] = open(path, "wb")  # noqa: SIM115 - closed in close()
-        self._writer = Writer(self._file, compression=CompressionType.ZSTD)
-        self._writer.start(profile="", library=library)
-        self._schemas: dict[str, int] = {}
-        self._channels: dict[str, int] = {}
         self._axes: dict[str, str] = {}
         for vehicle, names in (axes or {}).items():
             self.set_axes(vehicle, names)
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
         self._closed = False
+        self._file: IO[bytes] = open(path, "wb")  # noqa: SIM115 - closed in close()
+        self._writer = Writer(self._file, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library=library)
 
     def __enter__(self) -> RecordingWriter:
         return self
@@ -193,6 +193,7 @@ def _sequential(f: IO[bytes], path: str | os.PathLike[str]) -> Iterator[Recorded
     topics: dict[int, str] = {}
     messages: list[RecordedMessage] = []
     error: BaseException | None = None
+    f.seek(0)
     try:
         for record in StreamReader(f, validate_crcs=True).records:
             if type(record) is Message:
@@ -233,7 +234,10 @@ def read_recording(path: str | os.PathLike[str]) -> Iterator[RecordedMessage]:
 
 
 def recording_axes(path: str | os.PathLike[str]) -> dict[str, list[str]]:
-    """Axis names per vehicle from the ``adaptnav`` metadata record (empty if there is none)."""
+    """Axis names per vehicle from the ``adaptnav`` metadata record (empty if there is none).
+
+    Entries that break the wire-v1 rules (a bad vehicle name, an empty axis name) are left out.
+    """
     with _open(path) as f:
         try:
             records = list(make_reader(f).iter_metadata())
@@ -243,8 +247,9 @@ def recording_axes(path: str | os.PathLike[str]) -> dict[str, list[str]]:
     for record in records:
         if record.name == METADATA_NAME:
             for key, value in record.metadata.items():
-                if key.startswith("axes."):
-                    axes[key.removeprefix("axes.")] = value.split(",")
+                vehicle, names = key.removeprefix("axes."), value.split(",")
+                if key.startswith("axes.") and is_name(vehicle) and all(names):
+                    axes[vehicle] = names
     return axes
 
 

@@ -3,8 +3,9 @@
 Every payload on the wire and in recordings is one JSON object (shared spec ``wire-v1.md``).
 The pydantic models below are the single statement of what is well-formed: they supply the
 JSON Schema stored with each MCAP channel, and the hot-path parsers :func:`parse_sample` and
-:func:`parse_command` run them (pydantic's Rust JSON parser is as fast as stdlib ``json``) and
-turn the first violation into a short :class:`Rejection` reason instead of raising.
+:func:`parse_command` run them (parsing and validating in pydantic's Rust core costs about as
+much as a bare ``json.loads``) and turn the first violation into a short :class:`Rejection`
+reason instead of raising.
 
 The engine's dataclasses (:mod:`adaptnav.types`) carry a ``vehicle``; on the wire the vehicle is
 part of the key expression, never of the payload. Encoders write compact JSON with a fixed field
@@ -41,6 +42,7 @@ from adaptnav.types import (
     Output,
     ParamReport,
     ParamValue,
+    SENSOR_KINDS,
     SensorKind,
     SensorSample,
     Truth,
@@ -274,16 +276,73 @@ def _readable_t(data: bytes | str) -> float | None:
     return float(t) if type(t) in (int, float) and math.isfinite(t) else None
 
 
-def parse_sample(data: bytes | str) -> SensorSample | Rejection:
-    """Validate one SensorSample payload (stateless checks only).
+_KINDS = frozenset(SENSOR_KINDS)
 
-    The engine does the stateful ones: ``t`` increasing per sensor, axis count per vehicle.
+
+def parse_sample(data: bytes | str) -> SensorSample | Rejection:
+    """Validate one SensorSample payload (stateless checks only; hot path).
+
+    What counts as well-formed is exactly what the contract's checker counts (``t`` anything
+    ``float()`` reads as a finite number, ``kind`` one of the three, ``value`` a finite number or a
+    list of them, JSON booleans counting as numbers), so that every sample a consumer of the
+    contract expects an estimate for gets one. The optional hints are checked on their own: a
+    malformed ``seq`` or ``std`` is dropped, never the sample. The engine does the stateful checks:
+    ``t`` increasing per sensor, axis count per vehicle.
     """
     try:
-        m = SensorSampleMessage.model_validate_json(data)
-    except ValidationError as e:
-        return Rejection(_reason(e), _readable_t(data))
-    return SensorSample(m.t, m.kind, m.value, m.seq, m.std)
+        m = json.loads(data)
+    except ValueError:
+        return Rejection("not JSON")
+    if not isinstance(m, dict):
+        return Rejection("not a JSON object")
+    for name in ("t", "kind", "value"):
+        if name not in m:
+            return Rejection(f"missing field '{name}'", _finite_time(m.get("t")))
+    t = _finite_time(m["t"])
+    if t is None:
+        return Rejection(_FIELD_REASONS["t"])
+    kind = m["kind"]
+    if not isinstance(kind, str) or kind not in _KINDS:
+        return Rejection(f"unknown kind '{_show(kind)}'", t)
+    raw = m["value"]
+    items = raw if isinstance(raw, list) else [raw]
+    if not items:
+        return Rejection("value has no axes", t)
+    if not all(type(x) in _NUMBER_TYPES for x in items):
+        return Rejection(_FIELD_REASONS["value"], t)
+    try:
+        value = tuple(float(x) for x in items)
+    except OverflowError:  # an integer literal beyond float range
+        return Rejection(_FIELD_REASONS["value"], t)
+    if not math.isfinite(sum(value)) and not all(math.isfinite(x) for x in value):
+        return Rejection("non-finite value", t)
+    return SensorSample(t, kind, value, _hint_seq(m.get("seq")), _hint_std(m.get("std"), len(value)))
+
+
+_NUMBER_TYPES = (int, float, bool)
+
+
+def _finite_time(t: Any) -> float | None:
+    """``float(t)`` when that is a finite number (the checker's reading of ``t``), else None."""
+    if isinstance(t, (list, dict)) or t is None:
+        return None
+    try:
+        value = float(t)
+    except (TypeError, ValueError, OverflowError):
+        return None
+    return value if math.isfinite(value) else None
+
+
+def _hint_seq(seq: Any) -> int | None:
+    return seq if type(seq) is int and seq >= 0 else None
+
+
+def _hint_std(std: Any, axes: int) -> tuple[float, ...] | None:
+    items = std if isinstance(std, list) else [std]
+    if std is None or len(items) != axes or not all(type(x) in (int, float) for x in items):
+        return None
+    values = tuple(float(x) for x in items)
+    return values if all(math.isfinite(x) and x > 0.0 for x in values) else None
 
 
 def parse_command(data: bytes | str) -> Command | Rejection:

@@ -99,7 +99,7 @@ def _feed(engine: Engine, route: _Route, data: bytes) -> list[Output]:
     if kind == "sensor":
         sample = parse_sample(data)
         if route.bad_name is not None:
-            return engine.reject(vehicle, None, getattr(sample, "t", None), route.bad_name)
+            return engine.reject(vehicle, None, sample.t, route.bad_name)
         if type(sample) is Rejection:
             return engine.reject(vehicle, sensor, sample.t, sample.reason)
         assert sensor is not None
@@ -154,6 +154,7 @@ def replay(input_path: str | os.PathLike[str], output_path: str | os.PathLike[st
 
     Raises :class:`RecordingError` if the input cannot be read at all. If it is cut short after
     some messages, the output holds everything up to there and ``input_error`` says why.
+    The output's axis names are the input's, overridden by those the configuration declares.
     ``progress`` draws a progress line on stderr.
     """
     started = time.perf_counter()
@@ -161,11 +162,13 @@ def replay(input_path: str | os.PathLike[str], output_path: str | os.PathLike[st
     if progress:
         messages = track(messages, recording_message_count(input_path), sys.stderr)
     engine = Engine(config)
+    axes = recording_axes(input_path) | {
+        vehicle: list(v.axes) for vehicle, v in engine.config.vehicles.items() if v.axes}
     stats = ReplayStats()
     output = Path(output_path)
     partial = output.with_name(output.name + ".partial")
     try:
-        with RecordingWriter(partial, axes=recording_axes(input_path)) as writer:
+        with RecordingWriter(partial, axes=axes) as writer:
             try:
                 for out_topic, log_time, payload in replay_messages(messages, engine, stats):
                     writer.write(out_topic, payload, log_time, log_time)

@@ -1,8 +1,8 @@
 """Explicit loopback-only Zenoh configurations for the daemon (hub) and its clients.
 
 ``zenoh.Config()`` with no settings listens on every interface and scouts over UDP multicast, so
-every session adaptnav opens is built here: multicast and gossip scouting off, only the endpoints
-named, a 1000 ms link lease (a hung sensor's liveliness token goes within about a second) and
+every session adaptnav opens is built here: multicast and gossip scouting off (and no scouting
+delay at open), only the endpoints named, a 1000 ms link lease (a hung sensor's liveliness token goes within about a second) and
 timestamping on. The topology is a star: the daemon runs in router mode and listens on
 ``tcp/127.0.0.1:PORT``; sensor publishers and tools connect to it as clients (leaf peers with
 gossip off would not reach each other).
@@ -53,7 +53,8 @@ def session_config(mode: Mode, listen: tuple[str, ...] = (), connect: tuple[str,
                 "mode": mode,
                 "listen": {"endpoints": list(listen)},
                 "connect": {"endpoints": list(connect)},
-                "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+                # delay 0: with scouting off, the default 500 ms wait at open finds nothing.
+                "scouting": {"delay": 0, "multicast": {"enabled": False}, "gossip": {"enabled": False}},
                 "timestamping": {"enabled": {"router": True, "peer": True, "client": True}},
                 "transport": {"link": {"tx": {"lease": LINK_LEASE_MS}}},
             }

@@ -25,6 +25,7 @@ class SensorTrack:
     commanded_on: bool = True
     alive: bool | None = None
     samples: int = 0
+    unusable_reported: bool = False
 
     @property
     def kind(self) -> str:

@@ -1,0 +1,61 @@
+"""Monte Carlo: with the true parameters the published variance is honest.
+
+Over independent simulated runs, err^2 / predicted variance at a fixed time is chi-square with one
+degree of freedom per run and axis when the filter is calibrated, so the mean over n runs-and-axes lies
+in [chi2.ppf(a/2, n), chi2.ppf(1 - a/2, n)] / n with probability 1 - a. The test uses a = 1e-3 at
+three well separated times per run (a Bonferroni bound over all checks keeps the false-alarm rate
+below 1 %).
+"""
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from adaptnav.accuracy import calibration
+from adaptnav.accuracy.evaluate import run_against_truth
+from adaptnav.engine import Engine
+from adaptnav.sim import load_scenario, simulate
+
+RUNS = 40
+ALPHA = 1e-3
+
+
+def _band(n: int) -> tuple[float, float]:
+    return chi2.ppf(ALPHA / 2, n) / n, chi2.ppf(1 - ALPHA / 2, n) / n
+
+
+@pytest.mark.parametrize("name", ["aircraft_position", "aircraft_pos_vel", "aircraft_pos_vel_ins", "ship"])
+def test_predicted_variance_matches_the_monte_carlo_error_variance(name):
+    scenario = load_scenario(name)
+    times = scenario.duration * np.array([0.3, 0.6, 0.95])
+    ratios = {k: [] for k in range(len(times))}
+    ratios_v = {k: [] for k in range(len(times))}
+    for seed in range(1, RUNS + 1):
+        sim = simulate(scenario, seed=seed)
+        tracks = run_against_truth(sim.messages(), Engine(sim.engine_config()))
+        for tr in tracks.values():
+            for k, t in enumerate(times):
+                i = int(np.searchsorted(tr.t, t))
+                assert tr.modes[i] != "initializing"
+                ratios[k].extend(tr.position_error[i] ** 2 / tr.var_position[i])
+                ratios_v[k].extend(tr.velocity_error[i] ** 2 / tr.var_velocity[i])
+    for k in ratios:
+        for what, r in (("position", ratios[k]), ("velocity", ratios_v[k])):
+            lo, hi = _band(len(r))
+            assert lo < np.mean(r) < hi, f"{name} {what} at t={times[k]:.0f}: NEES {np.mean(r):.3f} not in [{lo:.3f}, {hi:.3f}]"
+
+
+def test_two_sigma_band_holds_about_95_percent_of_the_errors():
+    scenario = load_scenario("aircraft_pos_vel")
+    errs, vars_ = [], []
+    for seed in range(1, 21):
+        sim = simulate(scenario, seed=seed)
+        for tr in run_against_truth(sim.messages(), Engine(sim.engine_config())).values():
+            part = tr.after(scenario.duration / 4)
+            errs.append(part.position_error[::50])
+            vars_.append(part.var_position[::50])
+    c = calibration(np.concatenate(errs), np.concatenate(vars_))
+    # samples 50 apart within a run are correlated; the band allows for an effective n of a tenth
+    n_eff = c.n / 10
+    se = np.sqrt(0.0455 * 0.9545 / n_eff)
+    assert abs(c.inside_2sigma - 0.9545) < 4 * se

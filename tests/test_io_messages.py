@@ -1,0 +1,457 @@
+"""wire-v1 messages: parsing with reasons, encoding round trips, JSON Schemas, key expressions."""
+
+import importlib.util
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from adaptnav.io.messages import (
+    MESSAGE_MODELS,
+    NAME_PATTERN,
+    Rejection,
+    TopicParts,
+    decode_estimate,
+    decode_event,
+    decode_params,
+    decode_truth,
+    encode_command,
+    encode_estimate,
+    encode_event,
+    encode_output,
+    encode_params,
+    encode_sample,
+    encode_truth,
+    is_name,
+    json_schema,
+    parse_command,
+    parse_sample,
+    parse_topic,
+    topic,
+)
+from adaptnav.types import Command, Estimate, Event, ParamReport, ParamValue, SensorSample, Truth
+
+WIRE_CHECK = Path("/work/shared/tools/wire_check.py")
+
+# ---------------------------------------------------------------- SensorSample parsing
+
+GOOD_SAMPLES = [
+    (b'{"t":1.25,"kind":"position","value":[1.0,-2.5]}', SensorSample(1.25, "position", (1.0, -2.5))),
+    (b'{"t":3,"kind":"velocity","value":2}', SensorSample(3.0, "velocity", (2.0,))),
+    (b'{"t":0.5,"kind":"acceleration","value":[1e-3],"seq":7,"std":0.2}',
+     SensorSample(0.5, "acceleration", (1e-3,), 7, (0.2,))),
+    (b'{"t":-4.0,"kind":"position","value":[0,1e308],"std":[1,2]}',
+     SensorSample(-4.0, "position", (0.0, 1e308), None, (1.0, 2.0))),
+    # fields added by a later wire version are ignored
+    ('{"t":1,"kind":"position","value":[5],"frame":"ned","quality":{"hdop":0.9}}',
+     SensorSample(1.0, "position", (5.0,))),
+    (b'  {"value":[1],"kind":"position","t":2}\n', SensorSample(2.0, "position", (1.0,))),
+    # what the contract's checker counts as well-formed is accepted: t read with float(), booleans
+    # counted as numbers
+    (b'{"t":1,"kind":"position","value":[true]}', SensorSample(1.0, "position", (1.0,))),
+    (b'{"t":1,"kind":"position","value":false}', SensorSample(1.0, "position", (0.0,))),
+    (b'{"t":true,"kind":"position","value":1}', SensorSample(1.0, "position", (1.0,))),
+    (b'{"t":"1.5","kind":"position","value":1}', SensorSample(1.5, "position", (1.0,))),
+    # malformed optional hints are dropped, not the sample
+    (b'{"t":2,"kind":"position","value":1,"seq":1.0}', SensorSample(2.0, "position", (1.0,))),
+    (b'{"t":2,"kind":"position","value":1,"seq":-1}', SensorSample(2.0, "position", (1.0,))),
+    (b'{"t":2,"kind":"position","value":1,"seq":true}', SensorSample(2.0, "position", (1.0,))),
+    (b'{"t":2,"kind":"position","value":1,"seq":"4"}', SensorSample(2.0, "position", (1.0,))),
+    (b'{"t":2,"kind":"position","value":1,"std":0}', SensorSample(2.0, "position", (1.0,))),
+    (b'{"t":2,"kind":"position","value":1,"std":[-1]}', SensorSample(2.0, "position", (1.0,))),
+    (b'{"t":2,"kind":"position","value":1,"std":[NaN]}', SensorSample(2.0, "position", (1.0,))),
+    (b'{"t":2,"kind":"position","value":1,"std":[]}', SensorSample(2.0, "position", (1.0,))),
+    (b'{"t":2,"kind":"position","value":[1,2],"std":[1]}', SensorSample(2.0, "position", (1.0, 2.0))),
+]
+
+
+@pytest.mark.parametrize(("data", "expected"), GOOD_SAMPLES)
+def test_well_formed_samples_parse_to_the_engine_dataclass(data, expected):
+    sample = parse_sample(data)
+    assert sample == expected
+    assert all(type(x) is float for x in sample.value) and type(sample.t) is float
+
+
+BAD_SAMPLES = [
+    (b'{"t":1,"kind":"position","value":[NaN]}', "non-finite value", 1.0),
+    (b'{"t":1,"kind":"position","value":[1,Infinity]}', "non-finite value", 1.0),
+    (b'{"t":1,"kind":"position","value":-Infinity}', "non-finite value", 1.0),
+    (b'{"t":1,"kind":"position","value":[1e400]}', "non-finite value", 1.0),
+    (b'{"t":1,"kind":"position","value":"3.5"}', "value not a number or a list of numbers", 1.0),
+    (b'{"t":1,"kind":"position","value":["3.5"]}', "value not a number or a list of numbers", 1.0),
+    (b'{"t":1,"kind":"position","value":[[1,2]]}', "value not a number or a list of numbers", 1.0),
+    (b'{"t":1,"kind":"position","value":{"x":1}}', "value not a number or a list of numbers", 1.0),
+    (b'{"t":1,"kind":"position","value":null}', "value not a number or a list of numbers", 1.0),
+    (b'{"t":1,"kind":"position","value":[1' + b"0" * 400 + b"]}", "value not a number or a list of numbers",
+     1.0),
+    (b'{"t":1,"kind":"position","value":[]}', "value has no axes", 1.0),
+    (b'{"t":NaN,"kind":"position","value":1}', "t not a finite number", None),
+    (b'{"t":1e999,"kind":"position","value":1}', "t not a finite number", None),
+    (b'{"t":null,"kind":"position","value":1}', "t not a finite number", None),
+    (b'{"kind":"position","value":1}', "missing field 't'", None),
+    (b'{"t":2,"value":1}', "missing field 'kind'", 2.0),
+    (b'{"t":2,"kind":"position"}', "missing field 'value'", 2.0),
+    (b'{"t":2,"kind":"altitude","value":1}', "unknown kind 'altitude'", 2.0),
+    (b'{"t":2,"kind":"Position","value":1}', "unknown kind 'Position'", 2.0),
+    (b'{"t":2,"kind":3,"value":1}', "unknown kind '3'", 2.0),
+    (b'{"t":2,"kind":["position"],"value":1}', "unknown kind '[\"position\"]'", 2.0),
+    (b"garbage \x00\xff", "not JSON", None),
+    (b"", "not JSON", None),
+    (b'{"t":1,"kind":"position","value":[1,2]', "not JSON", None),
+    (b"\xff\xfe{}", "not JSON", None),
+    (b"[1, 2]", "not a JSON object", None),
+    (b"3.5", "not a JSON object", None),
+    (b"null", "not a JSON object", None),
+    (b'"position"', "not a JSON object", None),
+]
+
+
+@pytest.mark.parametrize(("data", "reason", "t"), BAD_SAMPLES)
+def test_malformed_samples_are_rejected_with_a_short_reason_and_their_time(data, reason, t):
+    assert parse_sample(data) == Rejection(reason, t)
+
+
+def test_a_long_unknown_kind_is_shortened_in_the_reason():
+    r = parse_sample(json.dumps({"t": 1, "kind": "x" * 500, "value": 1}))
+    assert isinstance(r, Rejection) and r.reason == f"unknown kind '{'x' * 37}...'"
+
+
+def _load_wire_check():
+    spec = importlib.util.spec_from_file_location("wire_check", WIRE_CHECK)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+# The one payload the external checker calls well-formed and the engine cannot use: a vehicle's
+# axis count comes from its first sample, and no axes is not a count.
+WIRE_CHECK_IS_LAX_ABOUT = {b'{"t":1,"kind":"position","value":[]}'}
+
+
+@pytest.mark.skipif(not WIRE_CHECK.exists(), reason="the shared wire_check.py is not on this machine")
+def test_parse_sample_agrees_with_the_external_checker_on_what_is_well_formed():
+    wire_check = _load_wire_check()
+    cases = [d for d, _ in GOOD_SAMPLES] + [d for d, _, _ in BAD_SAMPLES]
+    for data in cases:
+        ours = not isinstance(parse_sample(data), Rejection)
+        theirs, _, _ = wire_check.well_formed(data, -math.inf)
+        if data in WIRE_CHECK_IS_LAX_ABOUT:
+            assert theirs and not ours, data
+        else:
+            assert ours == theirs, data
+
+
+# ---------------------------------------------------------------- Command parsing
+
+BAD_SENSOR = f"sensor not a name matching {NAME_PATTERN}"
+
+
+@pytest.mark.parametrize(("data", "expected"), [
+    (b'{"type":"sensor_off","sensor":"gnss1","t":12.5}', Command("sensor_off", "gnss1", 12.5)),
+    (b'{"type":"reset"}', Command("reset")),
+    (b'{"type":"reset","sensor":null,"t":null}', Command("reset")),
+    (b'{"type":"sensor_on","sensor":"dvl","t":3}', Command("sensor_on", "dvl", 3.0)),
+    (b'{"type":"calibrate","sensor":"imu","extra":1}', Command("calibrate", "imu")),
+    (b'{"type":"sensor_off","sensor":"a","t":"x"}', Rejection("t not a finite number", None)),
+    (b'{"type":"sensor_off","sensor":"a","t":NaN}', Rejection("t not a finite number", None)),
+    (b'{"type":"sensor_off","sensor":"a b","t":1}', Rejection(BAD_SENSOR, 1.0)),
+    (b'{"type":"sensor_off","sensor":7}', Rejection(BAD_SENSOR, None)),
+    (b'{"type":"","t":1}', Rejection("type not a non-empty string", 1.0)),
+    (b'{"type":5}', Rejection("type not a non-empty string", None)),
+    (b'{"sensor":"a"}', Rejection("missing field 'type'", None)),
+    (b"reset", Rejection("not JSON", None)),
+    (b'["reset"]', Rejection("not a JSON object", None)),
+])
+def test_commands_parse_or_are_rejected(data, expected):
+    assert parse_command(data) == expected
+
+
+# ---------------------------------------------------------------- encoding
+
+
+EST = Estimate("v1", 12.5, 3, (1.0, -2.0), (0.5, 0.25), (4.0, 9.0), (0.01, 0.0), ("gnss", "dvl"), "normal")
+PARAMS = ParamReport(
+    "v1", 10.0,
+    motion={"C2": ParamValue(100.0, 0.0), "beta": ParamValue(1e-3, 2e-4)},
+    sensors={"gnss": {"sigma2": ParamValue(1e6, 5e4)}, "dvl": {"B2": ParamValue(0.01, 0.001),
+                                                               "sigma2": ParamValue(0.5, 0.0)}},
+    source="estimated",
+)
+EVENT = Event("v1", 4.0, "input_rejected", "gnss", 'non-finite value "x"\n')
+
+
+def test_estimate_bytes_are_compact_with_the_spec_field_order():
+    assert encode_estimate(EST) == (
+        b'{"t":12.5,"seq":3,"position":[1.0,-2.0],"velocity":[0.5,0.25],"var_position":[4.0,9.0],'
+        b'"var_velocity":[0.01,0.0],"sensors":["gnss","dvl"],"mode":"normal"}'
+    )
+
+
+def test_every_output_round_trips_through_its_payload():
+    assert decode_estimate(encode_estimate(EST), "v1") == EST
+    assert decode_params(encode_params(PARAMS), "v1") == PARAMS
+    assert decode_event(encode_event(EVENT), "v1") == EVENT
+    assert decode_event(encode_event(Event("v2", 1.0, "structure")), "v2") == Event("v2", 1.0, "structure")
+
+
+@pytest.mark.parametrize("sample", [
+    SensorSample(1.5, "position", (3.0, 4.0)),
+    SensorSample(0.0, "velocity", (-1e-300,), seq=0),
+    SensorSample(2.0, "acceleration", (1.0, 2.0, 3.0), seq=99, std=(0.1, 0.2, 0.3)),
+])
+def test_samples_round_trip_and_omit_unset_optional_fields(sample):
+    data = encode_sample(sample)
+    assert parse_sample(data) == sample
+    assert (b'"seq"' in data) == (sample.seq is not None) and (b'"std"' in data) == (sample.std is not None)
+
+
+def test_commands_and_truth_round_trip():
+    for c in (Command("sensor_off", "gnss", 5.0), Command("reset")):
+        assert parse_command(encode_command(c)) == c
+    assert encode_command(Command("reset")) == b'{"type":"reset","sensor":null,"t":null}'
+    truth = Truth(3.0, (1.0, 2.0), (0.1, -0.2))
+    assert decode_truth(encode_truth(truth)) == truth
+
+
+def test_params_bytes_do_not_depend_on_dict_insertion_order():
+    shuffled = ParamReport(
+        "v1", 10.0,
+        motion={"beta": PARAMS.motion["beta"], "C2": PARAMS.motion["C2"]},
+        sensors={"dvl": {"sigma2": ParamValue(0.5, 0.0), "B2": ParamValue(0.01, 0.001)},
+                 "gnss": PARAMS.sensors["gnss"]},
+        source="estimated",
+    )
+    assert shuffled == PARAMS and encode_params(shuffled) == encode_params(PARAMS)
+    assert json.loads(encode_params(PARAMS))["sensors"]["dvl"]["B2"] == {"value": 0.01, "se": 0.001}
+
+
+def test_numpy_floats_encode_exactly_like_python_floats():
+    as_numpy = Estimate("v1", np.float64(12.5), 3, tuple(np.array([1.0, -2.0])), tuple(np.array([0.5, 0.25])),
+                        tuple(np.array([4.0, 9.0])), tuple(np.array([0.01, 0.0])), ("gnss", "dvl"), "normal")
+    assert encode_estimate(as_numpy) == encode_estimate(EST)
+
+
+def test_encode_output_names_the_topic_kind():
+    assert encode_output(EST) == ("estimate", encode_estimate(EST))
+    assert encode_output(PARAMS) == ("params", encode_params(PARAMS))
+    assert encode_output(EVENT) == ("event", encode_event(EVENT))
+
+
+NAN, INF = float("nan"), float("inf")
+
+
+@pytest.mark.parametrize("encode", [
+    lambda: encode_estimate(Estimate("v", NAN, 1, (1.0,), (1.0,), (1.0,), (1.0,), (), "normal")),
+    lambda: encode_estimate(Estimate("v", 1.0, 1, (INF,), (1.0,), (1.0,), (1.0,), (), "normal")),
+    lambda: encode_estimate(Estimate("v", 1.0, 1, (1.0,), (1.0,), (NAN,), (1.0,), (), "normal")),
+    lambda: encode_estimate(Estimate("v", 1.0, 1, (1.0,), (1.0,), (1.0,), (-1e-12,), (), "normal")),
+    lambda: encode_estimate(Estimate("v", 1.0, 1, (1.0, 2.0), (1.0,), (1.0, 1.0), (1.0, 1.0), (), "normal")),
+    lambda: encode_estimate(Estimate("v", 1.0, 1, (), (), (), (), (), "normal")),
+    lambda: encode_params(ParamReport("v", 1.0, {"C2": ParamValue(NAN, 0.0)}, {})),
+    lambda: encode_params(ParamReport("v", 1.0, {}, {"gnss": {"sigma2": ParamValue(1.0, -1.0)}})),
+    lambda: encode_params(ParamReport("v", 1.0, {}, {"bad name": {}})),
+    lambda: encode_event(Event("v", INF, "fault")),
+    lambda: encode_event(Event("v", 1.0, "fault", sensor="a/b")),
+    lambda: encode_sample(SensorSample(1.0, "position", (NAN,))),
+    lambda: encode_sample(SensorSample(1.0, "altitude", (1.0,))),
+    lambda: encode_sample(SensorSample(1.0, "position", (1.0,), std=(0.0,))),
+    lambda: encode_truth(Truth(1.0, (1.0,), (INF,))),
+    lambda: encode_command(Command("sensor_off", "gnss", NAN)),
+])
+def test_encoding_an_invalid_value_raises_instead_of_writing_it(encode):
+    with pytest.raises(ValueError):
+        encode()
+
+
+def test_encoding_is_deterministic():
+    assert encode_estimate(EST) == encode_estimate(Estimate(*[getattr(EST, f) for f in EST.__slots__]))
+    same_event = Event("v1", 4.0, "input_rejected", "gnss", 'non-finite value "x"\n')
+    assert encode_event(EVENT) == encode_event(same_event)
+
+
+# ---------------------------------------------------------------- JSON Schemas
+
+_KNOWN_KEYWORDS = {
+    "$schema", "$defs", "$ref", "title", "description", "default", "type", "properties", "required",
+    "additionalProperties", "patternProperties", "items", "minItems", "anyOf", "enum", "minimum",
+    "exclusiveMinimum", "minLength", "pattern",
+}
+_TYPES = {"object": dict, "array": list, "string": str, "null": type(None)}
+
+
+def _keywords(schema):
+    """Every keyword used anywhere in a schema (to prove the mini validator below knows them all)."""
+    if isinstance(schema, dict):
+        found = set(schema)
+        for key, sub in schema.items():
+            if key in ("properties", "patternProperties", "$defs"):
+                for s in sub.values():
+                    found |= _keywords(s)
+            elif key in ("items", "additionalProperties") and isinstance(sub, dict):
+                found |= _keywords(sub)
+            elif key == "anyOf":
+                for s in sub:
+                    found |= _keywords(s)
+        return found
+    return set()
+
+
+def _is_type(x, name):
+    if name == "number":
+        return type(x) in (int, float)
+    if name == "integer":
+        return type(x) is int
+    return isinstance(x, _TYPES[name])
+
+
+def _valid(x, schema, root):
+    """A JSON Schema validator for the keywords of :data:`_KNOWN_KEYWORDS` (enough for ours)."""
+    if "$ref" in schema:
+        return _valid(x, root["$defs"][schema["$ref"].rsplit("/", 1)[1]], root)
+    if "anyOf" in schema and not any(_valid(x, s, root) for s in schema["anyOf"]):
+        return False
+    checks = [
+        "type" not in schema or _is_type(x, schema["type"]),
+        "enum" not in schema or x in schema["enum"],
+    ]
+    if _is_type(x, "number"):
+        checks += [x >= schema.get("minimum", -math.inf), x > schema.get("exclusiveMinimum", -math.inf)]
+    if isinstance(x, str):
+        checks += [len(x) >= schema.get("minLength", 0),
+                   "pattern" not in schema or re.search(schema["pattern"], x) is not None]
+    if isinstance(x, list):
+        checks += [len(x) >= schema.get("minItems", 0)]
+        checks += [_valid(item, schema["items"], root) for item in x if "items" in schema]
+    if isinstance(x, dict):
+        checks += [k in x for k in schema.get("required", ())]
+        for key, value in x.items():
+            if key in schema.get("properties", {}):
+                checks.append(_valid(value, schema["properties"][key], root))
+                continue
+            patterns = [s for p, s in schema.get("patternProperties", {}).items() if re.search(p, key)]
+            if patterns:
+                checks += [_valid(value, s, root) for s in patterns]
+            elif isinstance(schema.get("additionalProperties"), dict):
+                checks.append(_valid(value, schema["additionalProperties"], root))
+            elif "patternProperties" in schema:
+                checks.append(False)
+    return all(checks)
+
+
+def _schema(kind):
+    name, data = json_schema(kind)
+    return name, json.loads(data)
+
+
+def test_every_topic_kind_with_a_payload_has_a_draft_2020_schema_in_the_known_keywords():
+    assert set(MESSAGE_MODELS) == {"sensor", "command", "estimate", "params", "event", "truth"}
+    for kind in MESSAGE_MODELS:
+        name, schema = _schema(kind)
+        assert schema["$schema"] == "https://json-schema.org/draft/2020-12/schema"
+        assert schema["type"] == "object" and schema["title"] == name
+        assert _keywords(schema) <= _KNOWN_KEYWORDS, kind
+    assert _schema("sensor")[1]["required"] == ["t", "kind", "value"]
+    assert _schema("estimate")[1]["required"] == [
+        "t", "seq", "position", "velocity", "var_position", "var_velocity", "sensors", "mode"]
+    assert _schema("event")[1]["required"] == ["t", "type"]
+
+
+def test_encoded_messages_satisfy_their_schemas():
+    payloads = {
+        "estimate": encode_estimate(EST),
+        "params": encode_params(PARAMS),
+        "event": encode_event(EVENT),
+        "sensor": encode_sample(SensorSample(2.0, "acceleration", (1.0, 2.0), seq=9, std=(0.1, 0.2))),
+        "truth": encode_truth(Truth(3.0, (1.0,), (0.1,))),
+        "command": encode_command(Command("sensor_off", "gnss", 5.0)),
+    }
+    for kind, data in payloads.items():
+        _, schema = _schema(kind)
+        assert _valid(json.loads(data), schema, schema), kind
+
+
+@pytest.mark.parametrize(("kind", "payload"), [
+    ("sensor", {"t": 1, "kind": "position", "value": 3}),
+    ("sensor", {"t": 1, "kind": "velocity", "value": [3, 4], "seq": 2, "std": 0.5, "later": "field"}),
+    ("estimate", json.loads(encode_estimate(EST))),
+    ("command", {"type": "reset"}),
+])
+def test_schemas_accept_the_scalar_shorthand_and_additions(kind, payload):
+    _, schema = _schema(kind)
+    assert _valid(payload, schema, schema)
+
+
+@pytest.mark.parametrize(("kind", "payload"), [
+    ("sensor", {"t": 1, "kind": "altitude", "value": 3}),
+    ("sensor", {"t": 1, "kind": "position", "value": []}),
+    ("sensor", {"t": 1, "kind": "position", "value": ["3"]}),
+    ("sensor", {"t": 1, "kind": "position", "value": 1, "std": 0}),
+    ("sensor", {"kind": "position", "value": 1}),
+    ("estimate", {**json.loads(encode_estimate(EST)), "var_position": [-1.0, 1.0]}),
+    ("estimate", {**json.loads(encode_estimate(EST)), "sensors": ["a b"]}),
+    ("params", {"t": 1, "motion": {"C2": {"value": 1}}, "sensors": {}}),
+    ("params", {"t": 1, "motion": {}, "sensors": {"bad name": {}}}),
+    ("event", {"t": 1, "type": ""}),
+    ("command", {"type": "reset", "sensor": "a/b"}),
+])
+def test_schemas_reject_what_the_models_reject(kind, payload):
+    _, schema = _schema(kind)
+    assert not _valid(payload, schema, schema)
+    with pytest.raises(ValueError):
+        MESSAGE_MODELS[kind].model_validate(payload)
+
+
+# ---------------------------------------------------------------- key expressions
+
+
+@pytest.mark.parametrize(("args", "key"), [
+    (("adaptnav", "v1", "sensor", "gnss1"), "adaptnav/v1/sensor/gnss1"),
+    (("adaptnav", "v1", "alive", "gnss1"), "adaptnav/v1/alive/gnss1"),
+    (("adaptnav", "AUV-7_b", "estimate"), "adaptnav/AUV-7_b/estimate"),
+    (("fleet/north", "v1", "params"), "fleet/north/v1/params"),
+    (("p", "v", "command"), "p/v/command"),
+    (("p", "v", "event"), "p/v/event"),
+    (("p", "v", "truth"), "p/v/truth"),
+    (("p", "v", "state"), "p/v/state"),
+])
+def test_topics_are_built_and_taken_apart(args, key):
+    assert topic(*args) == key
+    prefix, vehicle, kind, *sensor = args
+    assert parse_topic(key) == TopicParts(prefix, vehicle, kind, sensor[0] if sensor else None)
+
+
+@pytest.mark.parametrize("args", [
+    ("adaptnav", "v 1", "estimate"),
+    ("adaptnav", "", "estimate"),
+    ("adaptnav", "x" * 65, "estimate"),
+    ("adaptnav", "v1/v2", "estimate"),
+    ("adaptnav", "v*", "estimate"),
+    ("adaptnav", "vé", "estimate"),
+    ("", "v1", "estimate"),
+    ("a//b", "v1", "estimate"),
+    ("adaptnav/", "v1", "estimate"),
+    ("adaptnav", "v1", "sensor"),
+    ("adaptnav", "v1", "sensor", "gnss/1"),
+    ("adaptnav", "v1", "estimate", "gnss"),
+    ("adaptnav", "v1", "estimates"),
+])
+def test_bad_names_and_kinds_are_refused(args):
+    with pytest.raises(ValueError):
+        topic(*args)
+
+
+@pytest.mark.parametrize("key", [
+    "adaptnav/v1/sensor", "adaptnav/v1/sensor/", "adaptnav/v 1/sensor/gnss", "adaptnav/v1/sensor/gnss 1",
+    "adaptnav/v1/estimates", "v1/estimate", "adaptnav/v1/sensor/a/b", "/v1/estimate", "adaptnav//estimate",
+    "adaptnav/v1/alive/" + "s" * 65, "", "adaptnav/**", "adaptnav/v1/estimate/extra",
+])
+def test_keys_that_are_not_wire_v1_parse_to_none(key):
+    assert parse_topic(key) is None
+
+
+def test_name_rule_is_64_ascii_letters_digits_dash_underscore():
+    assert is_name("a" * 64) and is_name("A-z_09") and not is_name("a" * 65)
+    assert not is_name("a.b") and not is_name(None) and not is_name("a\n")
