@@ -1,5 +1,8 @@
-"""The estimator of one vehicle: one independent filter per axis (the book's along-track /
-cross-track decoupling, section 2.1), sharing the vehicle's sensors and their bookkeeping."""
+"""The estimator of one vehicle: an independent estimate per axis (the book's along-track /
+cross-track decoupling, section 2.1), sharing the vehicle's sensors and their bookkeeping.
+
+The axes are decoupled problems with the same sensors and parameters, so their error covariances
+are equal: one :class:`ContinuousDiscreteKF` carries one mean per axis and one covariance for all."""
 
 from __future__ import annotations
 
@@ -9,13 +12,12 @@ from adaptnav.config import EngineConfig
 from adaptnav.filters.kalman import ContinuousDiscreteKF
 from adaptnav.models.assembly import assemble
 from adaptnav.models.params import MotionParams, SensorParams
-from adaptnav.models.statespace import StateSpaceModel
 from adaptnav.structure.presence import SensorTrack
 from adaptnav.types import Estimate, Event, Output, ParamReport, ParamValue, SensorSample
 
 
 class VehicleEstimator:
-    """Routes a vehicle's samples to its axis filters and produces its outputs."""
+    """Routes a vehicle's samples to its filter and produces its outputs."""
 
     def __init__(self, name: str, config: EngineConfig) -> None:
         self.name = name
@@ -24,8 +26,7 @@ class VehicleEstimator:
         self.n_axes: int | None = len(self.axis_names) if self.axis_names else None
         self.motion: MotionParams = config.motion_for(name)
         self.tracks: dict[str, SensorTrack] = {}
-        self.filters: list[ContinuousDiscreteKF] = []
-        self.model: StateSpaceModel | None = None
+        self.filter: ContinuousDiscreteKF | None = None
         self.seq = 0
         self.last_estimate: Estimate | None = None
         self._next_params_t: float | None = None
@@ -37,12 +38,10 @@ class VehicleEstimator:
     def _rebuild(self) -> None:
         """Assemble the model for the current sensor set and hand it to every axis filter bumplessly."""
         model = assemble(self.motion, {name: tr.params for name, tr in self.tracks.items()})
-        if not self.filters:
-            self.filters = [ContinuousDiscreteKF(model) for _ in range(self.n_axes or 1)]
+        if self.filter is None:
+            self.filter = ContinuousDiscreteKF(model, signals=self.n_axes or 1)
         else:
-            for f in self.filters:
-                f.set_model(model)
-        self.model = model
+            self.filter.set_model(model)
         assert model.states[0] == "s", "the coordinate is state 0 of every model"
         self._hv = model.velocity
         self.structure_changed()
@@ -73,9 +72,9 @@ class VehicleEstimator:
         for name, params in (sensors or {}).items():
             if name in self.tracks:
                 self.tracks[name].params = params
-        if self.filters:
+        if self.filter is not None:
             self._rebuild()
-        stamp = t if t is not None else (self.filters[0].t if self.filters and self.filters[0].t else 0.0)
+        stamp = t if t is not None else (self.filter.t if self.filter is not None and self.filter.t else 0.0)
         return [Event(self.name, stamp, "retune", None, reason), self.param_report(stamp)]
 
     def sensors_in_use(self) -> tuple[str, ...]:
@@ -84,9 +83,8 @@ class VehicleEstimator:
     def mode(self) -> str:
         """``normal`` with a position sensor in use, ``dead_reckoning`` with only velocity or inertial
         ones, ``memory`` with none (ch. 5), ``initializing`` while the coordinate is still diffuse."""
-        if self._in_use and self.model is not None and any(
-            f.Pinf is not None and f.is_diffuse(self.model.position) for f in self.filters
-        ):
+        f = self.filter
+        if self._in_use and f is not None and f.Pinf is not None and f.is_diffuse(f.model.position):
             return "initializing"
         return self._steady_mode
 
@@ -96,25 +94,23 @@ class VehicleEstimator:
         track = self.tracks[sensor]
         t = sample.t
         events: list[Output] = []
+        f = self.filter
+        assert f is not None
+        f.predict(t)
         if track.in_use:
-            m = self.model.measurements[sensor]  # type: ignore[union-attr]
+            m = f.model.measurements[sensor]
             interval = track.interval(t)
             usable = interval is not None and interval > 0.0
-            for axis, (f, z) in enumerate(zip(self.filters, sample.value, strict=True)):
-                f.predict(t)
-                res = None
-                if m.integrator is not None:
-                    if usable:
-                        res = f.update(m.h, z * interval, 0.0, gate)
-                    f.reset_state(m.integrator)
-                elif usable:
-                    res = f.update(m.h, z, m.sigma2 / interval, gate)
-                if res is not None and not res.applied and res.variance > 0.0:
-                    events.append(Event(self.name, t, "alarm", sensor,
-                                        f"axis {axis}: innovation {res.normalized:+.1f} sigma, sample not used"))
-        else:
-            for f in self.filters:
-                f.predict(t)
+            res = None
+            if m.integrator is not None:
+                if usable:
+                    res = f.update(m.h, np.asarray(sample.value) * interval, 0.0, gate)
+                f.reset_state(m.integrator)
+            elif usable:
+                res = f.update(m.h, np.asarray(sample.value), m.sigma2 / interval, gate)
+            if res is not None and not res.applied and res.variance > 0.0:
+                events.append(Event(self.name, t, "alarm", sensor,
+                                    f"innovation {res.normalized:+.1f} sigma, sample not used"))
         track.accept(t)
         outputs: list[Output] = [self.estimate(t), *events]
         if self._next_params_t is None or sample.t >= self._next_params_t:
@@ -125,8 +121,8 @@ class VehicleEstimator:
         """A well-formed sample the filter must not use: predict only, estimate, and an alarm the
         first time it happens to this sensor."""
         track = self.tracks[sensor]
-        for f in self.filters:
-            f.predict(sample.t)
+        assert self.filter is not None
+        self.filter.predict(sample.t)
         track.accept(sample.t)
         outputs: list[Output] = [self.estimate(sample.t)]
         if not track.unusable_reported:
@@ -135,10 +131,12 @@ class VehicleEstimator:
         return outputs
 
     def estimate(self, t: float) -> Estimate:
-        hv = self._hv
-        pos, vel, var_pos, var_vel = zip(*[f.position_velocity(hv) for f in self.filters], strict=True)
+        assert self.filter is not None
+        pos, vel, var_pos, var_vel = self.filter.position_velocity(self._hv)
+        n = len(pos)
         self.seq += 1
-        est = Estimate(self.name, t, self.seq, pos, vel, var_pos, var_vel, self._in_use, self.mode())
+        est = Estimate(self.name, t, self.seq, tuple(pos), tuple(vel), (var_pos,) * n, (var_vel,) * n,
+                       self._in_use, self.mode())
         self.last_estimate = est
         return est
 
@@ -173,9 +171,9 @@ class VehicleEstimator:
                        "alive": tr.alive, "samples": tr.samples, "last_t": tr.last_t}
                 for name, tr in self.tracks.items()
             },
-            "states": list(self.model.states) if self.model else [],
+            "states": list(self.filter.model.states) if self.filter else [],
             "mode": self.mode(),
         }
 
     def snapshot(self) -> dict:
-        return {**self.state(), "filters": [f.snapshot() for f in self.filters], "seq": self.seq}
+        return {**self.state(), "filter": None if self.filter is None else self.filter.snapshot(), "seq": self.seq}

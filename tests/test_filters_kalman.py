@@ -62,7 +62,7 @@ def test_covariance_stays_symmetric_positive_semidefinite_with_nearly_exact_meas
         kf.predict(k * 0.01)
         name = "p" if k % 2 else "v"
         kf.update(m.measurements[name].h, rng.normal(), 1e-12 / 0.01)
-        assert np.array_equal(kf.P, kf.P.T)
+        assert np.abs(kf.P - kf.P.T).max() <= 1e-14 * np.abs(kf.P).max()
     assert np.linalg.eigvalsh(kf.P).min() > -1e-9 * np.abs(kf.P).max()
 
 

@@ -109,6 +109,13 @@ class Listener:
     def close(self) -> None:
         self.session.close()
 
+    def __enter__(self) -> Listener:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        # Always close: a session with Python callbacks keeps a non-daemon thread that blocks exit.
+        self.close()
+
 
 @pytest.fixture
 def endpoint() -> str:
@@ -123,9 +130,8 @@ def daemon(endpoint: str) -> Iterator[Daemon]:
 
 @pytest.fixture
 def listener(daemon: Daemon, endpoint: str) -> Iterator[Listener]:
-    tool = Listener(endpoint)
-    yield tool
-    tool.close()
+    with Listener(endpoint) as tool:
+        yield tool
 
 
 def _assert_well_formed(estimate: dict[str, Any], axes: int) -> None:
@@ -246,12 +252,10 @@ def test_recording_holds_inputs_and_outputs(endpoint: str, tmp_path: Path) -> No
     messages = sim_messages(25, axes=1)
     with RecordingWriter(path) as recorder:
         with Daemon(Engine(), endpoint, recorder=recorder) as daemon:
-            tool = Listener(endpoint)
             before = time.time_ns()
-            with SimPublisher(endpoint) as publisher:
+            with Listener(endpoint) as tool, SimPublisher(endpoint) as publisher:
                 publisher.publish(messages)
                 tool.wait_for(lambda: len(tool.messages("estimate")) == 50)
-            tool.close()
         assert daemon.stats.inputs == 50
     recorded = list(read_recording(path))
     by_topic: dict[str, list] = {}
@@ -314,11 +318,9 @@ def test_serve_stops_cleanly_on_sigterm(tmp_path: Path) -> None:
     try:
         assert proc.stderr is not None
         assert "listening on" in proc.stderr.readline()
-        with SimPublisher(endpoint) as publisher:
-            tool = Listener(endpoint)
+        with Listener(endpoint) as tool, SimPublisher(endpoint) as publisher:
             publisher.publish(sim_messages(10, axes=1))
             tool.wait_for(lambda: len(tool.messages("estimate")) == 20)
-            tool.close()
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=10) == 0
     finally:

@@ -1,4 +1,4 @@
-"""Scenario files: the built-ins load and simulate, bad scenarios fail with a reason that says what is wrong."""
+"""Scenario files: the built-ins load and simulate; a bad scenario fails saying what is wrong."""
 
 import copy
 
@@ -42,9 +42,9 @@ def test_base_is_valid():
 
 def test_every_builtin_loads_and_every_sensor_reports():
     names = builtin_scenarios()
-    assert {"aircraft_position", "aircraft_pos_vel", "aircraft_pos_vel_ins", "velocity_then_fix", "schedule_vpv",
-            "pos_astro_dropout", "pos_astro_vel_failure", "three_channel_faults", "sigma_drift",
-            "periodic_fixes", "ship", "jamming", "multi_vehicle"} <= set(names)
+    assert {"aircraft_position", "aircraft_pos_vel", "aircraft_pos_vel_ins", "velocity_then_fix",
+            "schedule_vpv", "pos_astro_dropout", "pos_astro_vel_failure", "three_channel_faults",
+            "sigma_drift", "periodic_fixes", "ship", "jamming", "multi_vehicle"} <= set(names)
     for name in names:
         scenario = load_scenario(name)
         assert scenario.name == name and scenario.description and "\n" not in scenario.description
@@ -64,12 +64,13 @@ def test_the_throughput_scenario_has_three_sensors_at_the_stated_rates():
 
 def test_load_from_a_path_and_unknown_names(tmp_path):
     path = tmp_path / "mine.toml"
-    path.write_text('name = "mine"\nduration = 10.0\n[[vehicles]]\nname = "v"\n[vehicles.truth]\nc0 = 0.0\n'
-                    'c1 = 0.0\n[[vehicles.sensors]]\nname = "p"\nkind = "position"\nrate = 2.0\nsigma2 = 1.0\n')
+    path.write_text('name = "mine"\nduration = 10.0\n[[vehicles]]\nname = "v"\n[vehicles.truth]\n'
+                    'c0 = 0.0\nc1 = 0.0\n[[vehicles.sensors]]\nname = "p"\nkind = "position"\n'
+                    'rate = 2.0\nsigma2 = 1.0\n')
     assert simulate(load_scenario(str(path))).n_samples == 20
     with pytest.raises(ValueError, match=r"unknown scenario 'nope'.*aircraft_position"):
         load_scenario("nope")
-    with pytest.raises(ValueError, match="cannot read scenario .*missing.toml"):
+    with pytest.raises(ValueError, match=r"cannot read scenario .*missing\.toml"):
         load_scenario(str(tmp_path / "missing.toml"))
     with pytest.raises(ValueError, match="cannot read scenario <string>"):
         parse_scenario("name = = 1")
@@ -99,17 +100,20 @@ def test_load_from_a_path_and_unknown_names(tmp_path):
     ("vehicles.0.sensors.0.faults", [{"type": "noise_burst", "t0": 5.0, "t1": 9.0, "factor": 0.5}],
      "greater than or equal to 1"),
     ("vehicles.0.sensors.0.faults", [{"type": "dropout", "t0": 9.0, "t1": 5.0}], "needs t1 >= t0"),
-    ("vehicles.0.sensors.0.faults", [{"type": "spikes", "p": 1.5, "magnitude": 1.0}], "less than or equal to 1"),
+    ("vehicles.0.sensors.0.faults", [{"type": "spikes", "p": 1.5, "magnitude": 1.0}],
+     "less than or equal to 1"),
     ("vehicles.0.sensors.0.faults", [{"type": "bias_step", "value": [1.0, 2.0, 3.0]}],
      "bias_step.value has 3 values for 2 axes"),
     ("vehicles.0.sensors.0.changes", [{"param": "Omega", "t0": 1.0, "to": 2.0}], "'sigma2', 'B2' or 'gamma'"),
     ("vehicles.0.sensors.0.changes", [{"param": "sigma2", "t0": 5.0, "t1": 2.0, "to": 2.0}], "t1 > t0"),
     ("vehicles.0.sensors.0.changes", [{"param": "sigma2", "t0": 1.0, "t1": 50.0, "to": 2.0},
                                       {"param": "sigma2", "t0": 20.0, "to": 3.0}], "overlaps the previous"),
-    ("vehicles.0.sensors.0.changes", [{"param": "sigma2", "t0": 1.0, "to": -2.0}], "sigma2 = -2.0 is not valid"),
+    ("vehicles.0.sensors.0.changes", [{"param": "sigma2", "t0": 1.0, "to": -2.0}],
+     "sigma2 = -2.0 is not valid"),
     ("vehicles.0.sensors.0.changes", [{"param": "B2", "t0": 1.0, "to": 0.0}], "B2 must stay > 0"),
     ("vehicles.0.sensors.1.changes", [{"param": "B2", "t0": 1.0, "to": 1.0}], "B2 must stay > 0"),
-    ("vehicles.0.sensors.0.changes", [{"param": "gamma", "t0": 1.0, "t1": 2.0, "to": 1.0, "shape": "geometric"}],
+    ("vehicles.0.sensors.0.changes",
+     [{"param": "gamma", "t0": 1.0, "t1": 2.0, "to": 1.0, "shape": "geometric"}],
      "geometric ramp needs positive values"),
     ("vehicles.0.motion_changes", [{"param": "beta", "t0": 1.0, "to": 0.0}], "beta = 0.0 is not valid"),
     ("duration", -1.0, "greater than 0"),

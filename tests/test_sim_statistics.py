@@ -147,10 +147,13 @@ def test_a_step_of_C2_is_followed_exactly_by_the_velocity_variance():
     _assert_variance(v[30], 400.0 + (100.0 - 400.0) * math.exp(-2 * 0.05 * 20.0))
 
 
-@pytest.mark.parametrize(("shape", "expected"), [("linear", [1.0, 3.0, 5.0, 9.0]), ("geometric", [1.0, 3.0, 9.0, 81.0])])
+@pytest.mark.parametrize(("shape", "expected"), [
+    ("linear", [1.0, 3.0, 5.0, 9.0]),
+    ("geometric", [1.0, 3.0, 9.0, 81.0]),
+])
 def test_a_sigma2_ramp_sets_the_noise_variance_at_each_sample(shape, expected):
-    run = _run([{"name": "p", "kind": "position", "rate": 1.0, "sigma2": 1.0,
-                 "changes": [{"param": "sigma2", "t0": 10.0, "t1": 30.0, "to": expected[-1], "shape": shape}]}],
+    ramp = {"param": "sigma2", "t0": 10.0, "t1": 30.0, "to": expected[-1], "shape": shape}
+    run = _run([{"name": "p", "kind": "position", "rate": 1.0, "sigma2": 1.0, "changes": [ramp]}],
                KNOWN_START, 41.0)
     out = run.sensors["p"]
     err = out.value - _truth_at(run, out.t_ns)
@@ -163,12 +166,13 @@ def test_the_estimator_that_knows_the_true_parameters_is_exactly_calibrated():
     Schuler axis: the ideal filter's predicted variance matches the actual squared error."""
     sensors = [
         {"name": "radio", "kind": "position", "rate": 1.0, "sigma2": 1e4, "B2": 100.0, "gamma": 0.01},
-        {"name": "doppler", "kind": "velocity", "rate": 2.0, "sigma2": 1.0, "B2": 0.01, "on": [[60.0, 160.0]]},
+        {"name": "doppler", "kind": "velocity", "rate": 2.0, "sigma2": 1.0, "B2": 0.01,
+         "on": [[60.0, 160.0]]},
         {"name": "ins", "kind": "acceleration", "rate": 2.0, "sigma2": 1e-3, "B2": 1e-4, "gamma": 0.02,
          "gyro": {"B0_2": 1e-4, "B1_2": 1e-8, "B2": 1e-8, "gamma": 0.05}},
     ]
     checkpoints = {10.0: [], 59.0: [], 120.0: [], 199.0: []}
-    for seed in range(12):
+    for seed in range(30):
         sim = simulate(Scenario.model_validate({
             "name": "calibration", "duration": 200.0,
             "vehicles": [{"name": "v", "axes": [f"a{i}" for i in range(40)],
@@ -179,7 +183,8 @@ def test_the_estimator_that_knows_the_true_parameters_is_exactly_calibrated():
         estimate = None
         for m in sim.messages():
             if m.topic_kind == "sensor":
-                estimate = next(o for o in engine.feed(m.vehicle, m.sensor, m.payload) if isinstance(o, Estimate))
+                outputs = engine.feed(m.vehicle, m.sensor, m.payload)
+                estimate = next(o for o in outputs if isinstance(o, Estimate))
             elif m.t in checkpoints:
                 assert estimate.t == m.t and estimate.mode != "initializing"
                 for field in ("position", "velocity"):

@@ -3,8 +3,8 @@
 * Prediction between any two sample times with the exact Van Loan step (irregular, asynchronous
   samples from any number of sensors).
 * Scalar (sequential) updates: the optimal-gain update as an exactly symmetric rank-one downdate,
-  the diffuse updates in Joseph form, and a symmetrised prediction, so the covariance stays
-  symmetric positive semi-definite (DESIGN principle 5).
+  the diffuse updates in Joseph form, and predictions symmetrised every few steps, so the covariance
+  stays symmetric (to a few ulps) and positive semi-definite (DESIGN principle 5).
 * Exact diffuse initialisation (Koopman's two-part covariance P + kappa P_inf, kappa -> infinity) for
   the book's unbiasedness conditions C_i -> infinity (3.2): the time-varying filter then reproduces the
   book's unbiased kernels, e.g. the growing-window line fit (6.66) with D = 4 sigma^2/t (6.32).
@@ -29,32 +29,42 @@ A coordinate nothing has observed yet has no finite error variance; it is publis
 finite number (with mode "initializing"), never as infinity or NaN."""
 
 _DIFFUSE_TOL = 1e-10
+_SYMMETRIZE_EVERY = 8
+"""A prediction leaves an asymmetry of a few ulps (the matrix products round differently on either
+side of the diagonal); every this many predictions the covariance is symmetrised again. Updates are
+exactly symmetric."""
 
 
 @dataclass(frozen=True, slots=True)
 class UpdateResult:
-    """What one scalar update did: the innovation, its variance, and whether it was applied."""
+    """What one scalar update did: the innovations (one per signal), their variance, whether applied."""
 
-    innovation: float
+    innovation: np.ndarray
     variance: float
     applied: bool
     diffuse: bool = False
 
     @property
     def normalized(self) -> float:
-        """Innovation in units of its predicted standard deviation (0 for a diffuse update)."""
+        """The largest innovation in units of its predicted standard deviation (0 for a diffuse update)."""
         if self.diffuse or self.variance <= 0.0:
             return 0.0
-        return self.innovation / self.variance**0.5
+        worst = float(self.innovation[np.argmax(np.abs(self.innovation))])
+        return worst / self.variance**0.5
 
 
 class ContinuousDiscreteKF:
-    """The running estimator of one axis."""
+    """The running estimator of ``signals`` independent signals that share one model.
 
-    def __init__(self, model: StateSpaceModel, t: float | None = None) -> None:
+    The book's axes are decoupled problems with the same meters (section 2.1): with the same model
+    their error covariances are equal, so one covariance serves them all and only the means are kept
+    per signal (``x`` has one column per signal). A sample is used for all of them or for none.
+    """
+
+    def __init__(self, model: StateSpaceModel, t: float | None = None, signals: int = 1) -> None:
         self.model = model
         self.t = t
-        self.x = np.zeros(model.n)
+        self.x = np.zeros((model.n, signals))
         self.P = model.P0.copy()
         self.Pinf: np.ndarray | None = None
         self._diffuse_rank = int(model.diffuse.sum())
@@ -62,6 +72,11 @@ class ContinuousDiscreteKF:
             self.Pinf = np.diag(model.diffuse.astype(float))
         self._steps = DiscretizationCache(model.F, model.Qc)
         self._eye = np.eye(model.n)
+        self._unsymmetric = 0
+
+    @property
+    def signals(self) -> int:
+        return self.x.shape[1]
 
     # -- time update -------------------------------------------------------------------------------
     def predict(self, t: float) -> None:
@@ -75,27 +90,29 @@ class ContinuousDiscreteKF:
         Phi, PhiT, Qd = self._steps.step(dt)
         self.x = Phi.dot(self.x)
         P = Phi.dot(self.P).dot(PhiT)
-        P += P.T
-        P *= 0.5
-        P += Qd
-        self.P = P
+        self._unsymmetric += 1
+        if self._unsymmetric >= _SYMMETRIZE_EVERY:
+            P = (P + P.T) * 0.5
+            self._unsymmetric = 0
+        self.P = P + Qd
         if self.Pinf is not None:
             self.Pinf = Phi @ self.Pinf @ PhiT
         self.t = t
 
     # -- measurement update ------------------------------------------------------------------------
-    def update(self, h: np.ndarray, z: float, r: float, gate: float | None = None) -> UpdateResult:
-        """Condition on z = h x + v, Var v = r. With ``gate``, an innovation beyond ``gate`` predicted
-        standard deviations is not applied (an outlier, reported in the result)."""
+    def update(self, h: np.ndarray, z: float | np.ndarray, r: float, gate: float | None = None) -> UpdateResult:
+        """Condition on z = h x + v (one z per signal), Var v = r. With ``gate``, a sample whose
+        innovation on any signal exceeds ``gate`` predicted standard deviations is not applied (an
+        outlier, reported in the result)."""
         PH = self.P.dot(h)
         S = float(PH.dot(h)) + r
-        innovation = z - float(self.x.dot(h))
+        innovation = z - h.dot(self.x)
         if self.Pinf is not None:
             Minf = self.Pinf @ h
             Finf = float(h @ Minf)
             if Finf > _DIFFUSE_TOL * max(1.0, float(np.trace(self.Pinf))) * float(h @ h):
                 K = Minf / Finf
-                self.x = self.x + K * innovation
+                self.x = self.x + K[:, None] * innovation
                 self._joseph(K, h, r)
                 self.Pinf = self.Pinf - np.outer(Minf, Minf) / Finf
                 self.Pinf = 0.5 * (self.Pinf + self.Pinf.T)
@@ -105,11 +122,11 @@ class ContinuousDiscreteKF:
                 return UpdateResult(innovation, S, True, diffuse=True)
         if not S > 0.0:
             return UpdateResult(innovation, S, False)
-        if gate is not None and innovation * innovation > gate * gate * S:
+        if gate is not None and max(map(abs, innovation.tolist())) ** 2 > gate * gate * S:
             return UpdateResult(innovation, S, False)
         # Optimal gain K = PH/S: P - K S K^T = P - b b^T with b = PH/sqrt(S), a rank-one downdate that
         # is exactly symmetric in floating point and equals the Joseph form at this gain.
-        self.x = self.x + PH * (innovation / S)
+        self.x = self.x + (PH * (1.0 / S))[:, None] * innovation
         b = PH * (1.0 / S**0.5)
         self.P = self.P - b[:, None] * b
         return UpdateResult(innovation, S, True)
@@ -132,8 +149,9 @@ class ContinuousDiscreteKF:
             self.Pinf[:, index] = 0.0
 
     # -- outputs -----------------------------------------------------------------------------------
-    def position_velocity(self, hv: np.ndarray) -> tuple[float, float, float, float]:
-        """Coordinate (state 0), velocity (row ``hv``) and their error variances, never negative."""
+    def position_velocity(self, hv: np.ndarray) -> tuple[list[float], list[float], float, float]:
+        """Coordinates (state 0) and velocities (row ``hv``) of every signal, and their error variances
+        (the same for all signals, never negative)."""
         P = self.P
         var_s = float(P[0, 0])
         var_v = float(hv.dot(P.dot(hv)))
@@ -141,14 +159,14 @@ class ContinuousDiscreteKF:
             var_s += DIFFUSE_VARIANCE * float(self.Pinf[0, 0])
             var_v += DIFFUSE_VARIANCE * float(hv.dot(self.Pinf.dot(hv)))
         x = self.x
-        return float(x[0]), float(x.dot(hv)), max(var_s, 0.0), max(var_v, 0.0)
+        return x[0].tolist(), hv.dot(x).tolist(), max(var_s, 0.0), max(var_v, 0.0)
 
-    def output(self, h: np.ndarray) -> tuple[float, float]:
-        """Mean and error variance of the linear functional h x (never negative)."""
+    def output(self, h: np.ndarray, signal: int = 0) -> tuple[float, float]:
+        """Mean of h x for one signal and its error variance (never negative)."""
         var = float(h @ self.P @ h)
         if self.Pinf is not None:
             var += DIFFUSE_VARIANCE * float(h @ self.Pinf @ h)
-        return float(h @ self.x), max(var, 0.0)
+        return float(h @ self.x[:, signal]), max(var, 0.0)
 
     def is_diffuse(self, h: np.ndarray) -> bool:
         """Whether h x still has a diffuse (never observed) component."""
@@ -161,7 +179,7 @@ class ContinuousDiscreteKF:
         pairs = [(i, old[name]) for i, name in enumerate(model.states) if name in old]
         new_ix = np.array([p[0] for p in pairs], dtype=int)
         old_ix = np.array([p[1] for p in pairs], dtype=int)
-        x = np.zeros(model.n)
+        x = np.zeros((model.n, self.signals))
         P = model.P0.copy()
         x[new_ix] = self.x[old_ix]
         P[np.ix_(new_ix, new_ix)] = self.P[np.ix_(old_ix, old_ix)]
@@ -172,7 +190,7 @@ class ContinuousDiscreteKF:
             Pinf[np.ix_(new_ix, new_ix)] += self.Pinf[np.ix_(old_ix, old_ix)]
         rank = _numerical_rank(Pinf)
         self.model = model
-        self.x, self.P = x, 0.5 * (P + P.T)
+        self.x, self.P = x, P
         self.Pinf = Pinf if rank > 0 else None
         self._diffuse_rank = rank
         self._steps = DiscretizationCache(model.F, model.Qc)

@@ -80,7 +80,9 @@ class Daemon:
 
     ``rerun`` (a :class:`RerunLogger`) and ``recorder`` (a ``RecordingWriter``) are optional and
     stay owned by the caller, who closes them after :meth:`stop`. Use as a context manager or
-    call :meth:`start` and :meth:`stop`.
+    call :meth:`start` and :meth:`stop`; always stop it: while a Zenoh entity with a Python
+    callback is declared, zenoh-python keeps a non-daemon thread alive and the interpreter waits
+    for it at exit.
     """
 
     def __init__(

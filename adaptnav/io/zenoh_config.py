@@ -2,10 +2,10 @@
 
 ``zenoh.Config()`` with no settings listens on every interface and scouts over UDP multicast, so
 every session adaptnav opens is built here: multicast and gossip scouting off (and no scouting
-delay at open), only the endpoints named, a 1000 ms link lease (a hung sensor's liveliness token goes within about a second) and
-timestamping on. The topology is a star: the daemon runs in router mode and listens on
-``tcp/127.0.0.1:PORT``; sensor publishers and tools connect to it as clients (leaf peers with
-gossip off would not reach each other).
+delay at open), only the endpoints named, a 1000 ms link lease (a hung sensor's liveliness token
+goes within about a second) and timestamping on. The topology is a star: the daemon runs in
+router mode and listens on ``tcp/127.0.0.1:PORT``; sensor publishers and tools connect to it as
+clients (leaf peers with gossip off would not reach each other).
 """
 
 from __future__ import annotations

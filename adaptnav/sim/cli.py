@@ -15,22 +15,24 @@ from adaptnav.types import Command, SensorSample, Truth
 PREFIX = "adaptnav"
 
 
-def write_recording(sim: Simulation, path: str | Path, prefix: str = PREFIX) -> int:
-    """Write every message of ``sim`` to an MCAP file (log_time = publish_time = t); returns the count."""
+def write_simulation(sim: Simulation, writer: RecordingWriter, prefix: str = PREFIX) -> int:
+    """Write every message of ``sim`` and its axis names to an open recording (log_time = publish_time
+    = t, as wire-v1 asks of a simulated recording); returns the number of messages."""
+    for vehicle, axes in sim.axes.items():
+        writer.set_axes(vehicle, axes)
     count = 0
-    with RecordingWriter(path, axes=sim.axes) as writer:
-        for m in sim.messages():
-            payload = m.payload
-            if isinstance(payload, SensorSample):
-                data = encode_sample(payload)
-            elif isinstance(payload, Truth):
-                data = encode_truth(payload)
-            else:
-                assert isinstance(payload, Command)
-                data = encode_command(payload)
-            t_ns = seconds_to_ns(m.t)
-            writer.write(topic(prefix, m.vehicle, m.topic_kind, m.sensor), data, t_ns, t_ns)
-            count += 1
+    for m in sim.messages():
+        payload = m.payload
+        if isinstance(payload, SensorSample):
+            data = encode_sample(payload)
+        elif isinstance(payload, Truth):
+            data = encode_truth(payload)
+        else:
+            assert isinstance(payload, Command)
+            data = encode_command(payload)
+        t_ns = seconds_to_ns(m.t)
+        writer.write(topic(prefix, m.vehicle, m.topic_kind, m.sensor), data, t_ns, t_ns)
+        count += 1
     return count
 
 
@@ -55,7 +57,8 @@ def run_simulate(args: Namespace) -> int:
         return 2
     output = Path(args.output or f"{scenario.name}.mcap")
     try:
-        count = write_recording(sim, output)
+        with RecordingWriter(output) as writer:
+            count = write_simulation(sim, writer)
     except OSError as exc:
         print(f"adaptnav simulate: cannot write {output}: {exc.strerror or exc}", file=sys.stderr)
         return 1

@@ -271,8 +271,11 @@ class ScenarioSensor(SensorParams):
         return SensorParams.model_validate({**fields, "period": 1.0 / self.rate})
 
     def windows(self, duration: float) -> list[tuple[float, float]]:
-        """The on windows, the whole run when none are given."""
-        return [(0.0, duration)] if self.on is None else [(a, b) for a, b in self.on]
+        """The on windows within [0, duration): the whole run when none are given; windows are cut at
+        ``duration`` (a scenario copied with a shorter duration stays consistent)."""
+        if self.on is None:
+            return [(0.0, duration)]
+        return [(a, min(b, duration)) for a, b in self.on if a < duration]
 
 
 class ScenarioVehicle(_Strict):
@@ -331,11 +334,11 @@ class Scenario(_Strict):
         total = 0.0
         for v in self.vehicles:
             for s in v.sensors:
-                for t_on, t_off in s.windows(self.duration):
+                for t_on, t_off in s.on or ():
                     if t_off > self.duration:
                         raise ValueError(f"vehicle {v.name}: sensor {s.name}: on window [{t_on}, {t_off}] "
                                          f"ends after the run (duration {self.duration})")
-                    total += (t_off - t_on) * s.rate
+                total += sum(t_off - t_on for t_on, t_off in s.windows(self.duration)) * s.rate
         if total > MAX_SAMPLES:
             raise ValueError(f"the scenario would produce about {total:.3g} samples (limit {MAX_SAMPLES:g})")
         return self

@@ -178,7 +178,7 @@ def _simulate_vehicle(vehicle: ScenarioVehicle, index: int, duration: float, see
         if m.integrator is not None:
             at = np.searchsorted(grid, np.concatenate([sch.t_ns, sch.window_starts_ns]))
             resets += [(int(i), m.integrator) for i in at]
-        if sch.window_starts_ns[0] > 0:
+        if sch.window_starts_ns.size and sch.window_starts_ns[0] > 0:
             first_on = int(np.searchsorted(grid, sch.window_starts_ns[0]))
             redraws += [(first_on, j) for j, state in enumerate(layout.states)
                         if state.startswith(f"{s.name}.") and j != m.integrator]

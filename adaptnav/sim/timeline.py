@@ -48,7 +48,8 @@ def sample_schedule(sensor: ScenarioSensor, duration: float) -> SensorSchedule:
     period = to_ns(1.0 / sensor.rate)
     integrating = sensor.kind == "acceleration"
     first_k = 1 if integrating else 0
-    times, starts, windows = [], [], []
+    none = np.zeros(0, dtype=np.int64)
+    times, starts, windows = [none], [none], [none]
     windows_on = [(to_ns(a), to_ns(b)) for a, b in sensor.windows(duration)]
     for w, (on, off) in enumerate(windows_on):
         last_k = (off - on - 1) // period
