@@ -24,7 +24,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="factor by which every sigma2 is mistuned in the criticality table (repeatable)")
 
     s = sub.add_parser("simulate", help="simulate a scenario into a wire-v1 MCAP recording")
-    s.add_argument("scenario", help="scenario TOML path or built-in name (see --list)")
+    s.add_argument("scenario", nargs="?", help="scenario TOML path or built-in name (see --list)")
     s.add_argument("--output", "-o", help="output .mcap")
     s.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
     s.add_argument("--list", action="store_true", help="list built-in scenarios and exit")

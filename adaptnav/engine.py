@@ -88,10 +88,13 @@ class Engine:
             self.vehicles[vehicle] = VehicleEstimator(vehicle, self.config)
             return [Event(vehicle, t, "structure", None, "reset: estimator restarted from its priors")]
         if command.type in ("sensor_on", "sensor_off"):
-            track = v.tracks.get(command.sensor or "")
-            if track is None:
-                return self.reject(vehicle, command.sensor, t, f"{command.type} for unknown sensor {command.sensor!r}")
+            if not command.sensor:
+                return self.reject(vehicle, None, t, f"{command.type} names no sensor")
             on = command.type == "sensor_on"
+            track = v.tracks.get(command.sensor)
+            if track is None:  # announced before its first sample: it joins in the commanded state
+                v.announced[command.sensor] = on
+                return [Event(vehicle, t, "structure", command.sensor, f"{command.type} announced before its first sample")]
             if track.commanded_on == on:
                 return []
             track.commanded_on = on

@@ -26,6 +26,8 @@ class VehicleEstimator:
         self.n_axes: int | None = len(self.axis_names) if self.axis_names else None
         self.motion: MotionParams = config.motion_for(name)
         self.tracks: dict[str, SensorTrack] = {}
+        self.announced: dict[str, bool] = {}
+        """sensor_on/sensor_off commands for sensors that have not sent a sample yet."""
         self.filter: ContinuousDiscreteKF | None = None
         self.seq = 0
         self.last_estimate: Estimate | None = None
@@ -57,7 +59,7 @@ class VehicleEstimator:
         wins over the sample's)."""
         params = self.config.sensor_for(self.name, sensor, kind)
         kind = params.kind
-        self.tracks[sensor] = SensorTrack(sensor, params)
+        self.tracks[sensor] = SensorTrack(sensor, params, commanded_on=self.announced.pop(sensor, True))
         self._rebuild()
         return [
             Event(self.name, t, "sensor_joined", sensor, f"{kind} sensor, sigma2={params.sigma2:g}"),

@@ -101,7 +101,17 @@ def test_sensor_off_command_stops_its_use_and_dead_reckoning_takes_over():
 def test_unknown_command_and_unknown_sensor_are_rejected():
     e = Engine()
     assert _events(e.command("v1", Command("explode")), "input_rejected")
-    assert _events(e.command("v1", Command("sensor_off", "ghost")), "input_rejected")
+    assert _events(e.command("v1", Command("sensor_off")), "input_rejected")
+
+
+def test_a_sensor_announced_off_before_its_first_sample_joins_switched_off():
+    e = Engine()
+    assert _events(e.command("v1", Command("sensor_off", "gnss", 0.0)), "structure")
+    (est,) = _estimates(e.feed("v1", "gnss", SensorSample(1.0, "position", (5.0,))))
+    assert est.sensors == () and est.mode == "memory"
+    e.command("v1", Command("sensor_on", "gnss", 2.0))
+    (est,) = _estimates(e.feed("v1", "gnss", SensorSample(3.0, "position", (5.0,))))
+    assert est.sensors == ("gnss",)
 
 
 def test_liveliness_loss_is_a_sensor_left_event_and_drops_the_sensor():

@@ -187,12 +187,15 @@ def test_malformed_payloads_are_rejected_and_the_stream_goes_on(
     rejected = listener.events("input_rejected")
     # Different key expressions are delivered on different Zenoh threads: no order between them.
     assert sorted(e["sensor"] or "" for e in rejected) == [""] + ["gps"] * len(bad_payloads)
-    details = [e["detail"] for e in rejected]
-    assert details[0] == "not JSON"
-    assert "missing field 'value'" in details
-    assert "unknown kind 'sonar'" in details
-    assert any("axes" in d for d in details)
-    assert any("not after" in d for d in details)
+    details = [e["detail"] for e in rejected if e["sensor"] == "gps"]  # one key: in publication order
+    assert details[:4] == [
+        "not JSON",
+        "t not a finite number",
+        "missing field 'value'",
+        "unknown kind 'sonar'",
+    ]
+    assert "axes" in details[4] and "not after" in details[5]
+    assert [e["detail"] for e in rejected if e["sensor"] is None] == ["missing field 'type'"]
     assert all(math.isfinite(e["t"]) for e in rejected)
     assert [e["t"] for e in listener.messages("estimate")] == [m.t for m in good if m.topic_kind == "sensor"]
     assert daemon.stats.errors == 0
@@ -212,6 +215,27 @@ def test_dropping_a_liveliness_token_gives_sensor_left(
         assert daemon.engine.state("v1")["sensors"]["dvl"]["alive"] is False
         # A process that ends (here: the publisher closing its session) loses all its tokens.
     listener.wait_for(lambda: len(listener.events("sensor_left", "gps")) == 1, timeout=3.0)
+
+
+def test_a_silent_sensor_loses_its_token_until_it_is_back(
+    daemon: Daemon, listener: Listener, endpoint: str
+) -> None:
+    messages = [m for m in sim_messages(60, axes=1) if not (m.sensor == "gps" and 102.0 <= m.t < 104.0)]
+    with SimPublisher(endpoint, silence_periods=5.0) as publisher:
+        stats = publisher.publish(messages)
+        assert stats.tokens_dropped == 1
+        listener.wait_for(lambda: len(listener.messages("estimate")) == stats.samples)
+
+        def back_after_leaving() -> bool:
+            kinds = [e["type"] for e in listener.messages("event") if e["sensor"] == "gps"]
+            return "sensor_left" in kinds and "sensor_joined" in kinds[kinds.index("sensor_left") :]
+
+        listener.wait_for(back_after_leaving, timeout=3.0)
+        time.sleep(0.1)
+        # The events are stamped with the estimator's time when it handles the token's change,
+        # which lags a publisher that goes as fast as it can; only their order is certain.
+        assert len(listener.events("sensor_left", "gps")) == 1
+        assert listener.events("sensor_left", "dvl") == []
 
 
 def test_sensor_off_command_drops_the_token(daemon: Daemon, listener: Listener, endpoint: str) -> None:

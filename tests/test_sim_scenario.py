@@ -48,6 +48,7 @@ def test_every_builtin_loads_and_every_sensor_reports():
     for name in names:
         scenario = load_scenario(name)
         assert scenario.name == name and scenario.description and "\n" not in scenario.description
+        assert Scenario.model_validate(scenario.model_dump()) == scenario
         sim = simulate(scenario)
         assert 0 < sim.n_samples <= 20_000, name
         for run in sim.vehicles.values():
@@ -92,6 +93,7 @@ def test_load_from_a_path_and_unknown_names(tmp_path):
     ("vehicles.0.truth", {"c0": 0.0, "c0_std": 1.0, "c1": 0.0}, "give c0 or c0_std, not both"),
     ("vehicles.0.truth", {"c0": 0.0, "c1": [1.0, 2.0, 3.0]}, "truth.c1 has 3 values for 2 axes"),
     ("vehicles.0.truth", {"c0": 0.0, "c1": 0.0, "c2": 1.0}, "no constant acceleration"),
+    ("vehicles.0.truth", {"c0": 0.0, "c1": [1.0, float("inf")]}, "finite number"),
     ("vehicles.0.axes", ["x", "x"], "axis names repeat"),
     ("vehicles.0.axes", [], "at least 1 item"),
     ("vehicles.0.motion", {"beta": 0.0}, "greater than 0"),
@@ -136,3 +138,12 @@ def test_a_toml_error_names_the_field():
            '[[vehicles.sensors]]\nname = "p"\nkind = "position"\nrate = "fast"\nsigma2 = 1.0\n'
     with pytest.raises(ValueError, match=r"(?s)invalid scenario <string>.*vehicles\.0\.sensors\.0\.rate"):
         parse_scenario(text)
+
+
+def test_a_copy_with_a_shorter_duration_cuts_the_on_windows():
+    scenario = load_scenario("schedule_vpv")
+    short = simulate(scenario.model_copy(update={"duration": 600.0})).vehicles["aircraft"]
+    assert short.sensors["radio"].t_ns[[0, -1]].tolist() == [300 * 10**9, 599 * 10**9]
+    assert [(c.type, c.t) for c in short.commands] == [("sensor_on", 300.0)]
+    shorter = simulate(scenario.model_copy(update={"duration": 200.0})).vehicles["aircraft"]
+    assert shorter.sensors["radio"].t_ns.size == 0 and shorter.sensors["doppler"].t_ns.size == 1000

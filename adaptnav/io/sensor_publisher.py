@@ -5,8 +5,9 @@ on its wire-v1 key expression: sensor samples on ``<prefix>/<vehicle>/sensor/<se
 ``<prefix>/<vehicle>/truth`` and commands on ``<prefix>/<vehicle>/command``, all with congestion
 control BLOCK and encoding ``application/json``. Each sensor holds a liveliness token
 ``<prefix>/<vehicle>/alive/<sensor>`` while it is up: declared before its first sample, dropped
-after a ``sensor_off`` command for it and (optionally) after ``silence_s`` of sample time without a
-sample, declared again with its next sample. Pacing follows the sample times scaled by a real-time
+after a ``sensor_off`` command for it and (optionally) once it has been silent for more than
+``silence_periods`` of its own sample intervals (a dropout: the sensor process died), declared
+again with its next sample. Pacing follows the sample times scaled by a real-time
 factor, or none at all (``speed=0``: as fast as the link allows).
 """
 
@@ -59,19 +60,20 @@ class SimPublisher:
         connect: str,
         prefix: str = "adaptnav",
         speed: float = 0.0,
-        silence_s: float | None = None,
+        silence_periods: float | None = None,
     ) -> None:
         if speed < 0:
             raise ValueError(f"speed must be >= 0 (0 = as fast as possible), got {speed}")
-        if silence_s is not None and silence_s <= 0:
-            raise ValueError(f"silence_s must be positive, got {silence_s}")
+        if silence_periods is not None and silence_periods <= 1:
+            raise ValueError(f"silence_periods must be > 1, got {silence_periods}")
         self.prefix = prefix
         self.speed = speed
-        self.silence_s = silence_s
+        self.silence_periods = silence_periods
         self.session = open_session(client_config(connect))
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._tokens: dict[tuple[str, str], zenoh.LivelinessToken] = {}
         self._last_sample_t: dict[tuple[str, str], float] = {}
+        self._interval: dict[tuple[str, str], float] = {}
 
     def __enter__(self) -> SimPublisher:
         return self
@@ -91,8 +93,8 @@ class SimPublisher:
                 delay = start_wall + (message.t - first_t) / self.speed - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
-            if self.silence_s is not None:
-                stats.tokens_dropped += self._drop_silent(message.t)
+            if self.silence_periods is not None:
+                stats.tokens_dropped += self._drop_silent(message.t, self.silence_periods)
             self._publish_one(message, stats)
         stats.wall_s = time.monotonic() - start_wall
         return stats
@@ -122,11 +124,13 @@ class SimPublisher:
         if message.topic_kind == "sensor":
             if message.sensor is None:
                 raise ValueError(f"sensor message at t={message.t} has no sensor name")
+            key = (vehicle, message.sensor)
+            if key in self._tokens and key in self._last_sample_t:  # not across a dropout
+                self._interval[key] = payload.t - self._last_sample_t[key]
+            self._last_sample_t[key] = payload.t
             self.set_alive(vehicle, message.sensor, True)
             key_expr = messages.topic(self.prefix, vehicle, "sensor", message.sensor)
             self._put(key_expr, messages.encode_sample(payload))
-            key = (vehicle, message.sensor)
-            self._last_sample_t[key] = payload.t
             stats.samples += 1
             stats.per_sensor[key] = stats.per_sensor.get(key, 0) + 1
         elif message.topic_kind == "truth":
@@ -140,13 +144,12 @@ class SimPublisher:
         else:
             raise ValueError(f"unknown topic kind {message.topic_kind!r} at t={message.t}")
 
-    def _drop_silent(self, now: float) -> int:
-        """Drop the tokens of sensors whose last sample is more than ``silence_s`` before ``now``."""
-        assert self.silence_s is not None
+    def _drop_silent(self, now: float, periods: float) -> int:
+        """Drop the tokens of sensors silent for more than ``periods`` of their last sample interval."""
         silent = [
             key
-            for key, last_t in self._last_sample_t.items()
-            if key in self._tokens and now - last_t > self.silence_s
+            for key, interval in self._interval.items()
+            if key in self._tokens and now - self._last_sample_t[key] > periods * interval
         ]
         for vehicle, sensor in silent:
             self.set_alive(vehicle, sensor, False)

@@ -72,7 +72,8 @@ MAX_SAMPLES = 5_000_000
 
 Name = Annotated[str, Field(pattern=f"^{NAME_PATTERN}$")]
 Time = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
-PerAxis = float | list[float]
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+PerAxis = Finite | list[Finite]
 """A number for every axis, or a list with one number per axis."""
 
 
@@ -104,7 +105,6 @@ def initial_priors(motion: MotionParams) -> dict[str, float | None]:
     return priors
 
 
-
 class TruthInit(_Strict):
     """True initial constants of the motion per axis: s(0) = c0, c1, c2 (2.35), (2.40)."""
 
@@ -128,7 +128,7 @@ class _Change(_Strict):
 
     t0: Time
     t1: Time | None = None
-    to: float = Field(allow_inf_nan=False)
+    to: Finite
     shape: Literal["linear", "geometric"] = "linear"
 
     @model_validator(mode="after")
@@ -184,9 +184,6 @@ class _Fault(_Strict):
         if self.t1 is not None and not self.t1 >= self.t0:
             raise ValueError(f"fault window needs t1 >= t0, got [{self.t0}, {self.t1}]")
         return self
-
-    def active(self, t: float) -> bool:
-        return self.t0 <= t and (self.t1 is None or t <= self.t1)
 
 
 class _BoundedFault(_Fault):
@@ -342,9 +339,6 @@ class Scenario(_Strict):
         if total > MAX_SAMPLES:
             raise ValueError(f"the scenario would produce about {total:.3g} samples (limit {MAX_SAMPLES:g})")
         return self
-
-    def vehicle(self, name: str) -> ScenarioVehicle:
-        return next(v for v in self.vehicles if v.name == name)
 
 
 # ---------------------------------------------------------------- loading

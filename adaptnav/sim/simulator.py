@@ -19,15 +19,17 @@ from __future__ import annotations
 import heapq
 from collections.abc import Iterator
 from dataclasses import dataclass
+from functools import partial
 from typing import NamedTuple
 
 import numpy as np
 
 from adaptnav.config import EngineConfig, VehicleConfig
 from adaptnav.models.assembly import assemble
+from adaptnav.models.statespace import Measurement, StateSpaceModel
 from adaptnav.sim.faults import SensorOutput, report
 from adaptnav.sim.scenario import Scenario, ScenarioVehicle
-from adaptnav.sim.timeline import NS, VehicleParams, sample_schedule, to_ns
+from adaptnav.sim.timeline import NS, SensorSchedule, VehicleParams, sample_schedule, to_ns
 from adaptnav.sim.truth import initial_state, propagate
 from adaptnav.types import Command, SensorSample, Truth
 
@@ -160,47 +162,59 @@ def _group(pairs: list[tuple[int, int]]) -> dict[int, np.ndarray]:
     return {i: np.array(sorted(set(states))) for i, states in groups.items()}
 
 
-def _simulate_vehicle(vehicle: ScenarioVehicle, index: int, duration: float, seed: int) -> VehicleRun:
-    params = VehicleParams(vehicle)
-    sensors = sorted(vehicle.sensors, key=lambda s: s.name)
-    n_axes = len(vehicle.axes)
-    schedules = {s.name: sample_schedule(s, duration) for s in sensors}
+def _event_grid(params: VehicleParams, schedules: dict[str, SensorSchedule], duration: float) -> np.ndarray:
+    """Every time the state is needed (ns): samples, window starts, parameter breakpoints and 0."""
     edges = [0] + [to_ns(t) for t in params.breakpoints() if t < duration]
-    edges += [on for sch in schedules.values() for on in sch.window_starts_ns]
-    samples = [sch.t_ns for sch in schedules.values()]
-    grid = np.unique(np.concatenate([np.array(edges, dtype=np.int64), *samples]))
-    layout = assemble(*params.at(0.0))
+    times = [sch.t_ns for sch in schedules.values()] + [sch.window_starts_ns for sch in schedules.values()]
+    return np.unique(np.concatenate([np.array(edges, dtype=np.int64), *times]))
 
-    resets, redraws = [], []
-    for s in sensors:
-        sch = schedules[s.name]
-        m = layout.measurements[s.name]
+
+def _grid_actions(layout: StateSpaceModel, schedules: dict[str, SensorSchedule], grid: np.ndarray
+                  ) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
+    """States to redraw from their prior (a sensor's error states at its first switch-on) and to
+    reset to zero (an accelerometer's integrator after each sample and at each window start)."""
+    redraws, resets = [], []
+    for name, sch in schedules.items():
+        m = layout.measurements[name]
         if m.integrator is not None:
             at = np.searchsorted(grid, np.concatenate([sch.t_ns, sch.window_starts_ns]))
             resets += [(int(i), m.integrator) for i in at]
         if sch.window_starts_ns.size and sch.window_starts_ns[0] > 0:
             first_on = int(np.searchsorted(grid, sch.window_starts_ns[0]))
             redraws += [(first_on, j) for j, state in enumerate(layout.states)
-                        if state.startswith(f"{s.name}.") and j != m.integrator]
+                        if state.startswith(f"{name}.") and j != m.integrator]
+    return _group(redraws), _group(resets)
 
+
+def _clean_samples(m: Measurement, sch: SensorSchedule, grid: np.ndarray, states: np.ndarray,
+                   sigma2: np.ndarray, rate: float, rng: np.random.Generator) -> np.ndarray:
+    """Every scheduled sample before faults: h x + v for a point sensor, zeta / interval for an
+    accelerometer (its white noise is already in zeta)."""
+    at = np.searchsorted(grid, sch.t_ns)
+    if m.integrator is not None:
+        return states[at, m.integrator, :] / ((sch.t_ns - sch.start_ns) / NS)[:, None]
+    clean = np.einsum("n,kna->ka", m.h, states[at])
+    return clean + np.sqrt(sigma2 * rate)[:, None] * rng.standard_normal(clean.shape)
+
+
+def _simulate_vehicle(vehicle: ScenarioVehicle, index: int, duration: float, seed: int) -> VehicleRun:
+    params = VehicleParams(vehicle)
+    sensors = sorted(vehicle.sensors, key=lambda s: s.name)
+    schedules = {s.name: sample_schedule(s, duration) for s in sensors}
+    grid = _event_grid(params, schedules, duration)
+    layout = assemble(*params.at(0.0))
+    redraw, reset = _grid_actions(layout, schedules, grid)
     truth_rng = _rng(seed, index, 0)
-    x0 = initial_state(layout, vehicle.truth, n_axes, truth_rng)
-    states = propagate(grid, params.models(grid[:-1] / NS), x0, _group(redraws), _group(resets), truth_rng)
+    x0 = initial_state(layout, vehicle.truth, len(vehicle.axes), truth_rng)
+    states = propagate(grid, params.models(grid[:-1] / NS), x0, redraw, reset, truth_rng)
 
     outputs = {}
     for k, s in enumerate(sensors):
         sch = schedules[s.name]
-        m = layout.measurements[s.name]
-        at = np.searchsorted(grid, sch.t_ns)
-        t = sch.t_ns / NS
-        if m.integrator is not None:
-            clean = states[at, m.integrator, :] / ((sch.t_ns - sch.start_ns) / NS)[:, None]
-        else:
-            std = np.sqrt(params.sigma2(s.name, t) * s.rate)
-            clean = np.einsum("n,kna->ka", m.h, states[at])
-            clean += std[:, None] * _rng(seed, index, 1, k).standard_normal(clean.shape)
-        outputs[s.name] = report(s, sch, clean, lambda t, name=s.name: params.sigma2(name, t),
-                                 lambda i, k=k: _rng(seed, index, 2, k, i))
+        sigma2 = partial(params.sigma2, s.name)
+        clean = _clean_samples(layout.measurements[s.name], sch, grid, states, sigma2(sch.t_ns / NS), s.rate,
+                               _rng(seed, index, 1, k))
+        outputs[s.name] = report(s, sch, clean, sigma2, partial(_rng, seed, index, 2, k))
 
     truth_t = np.unique(np.concatenate([out.t_ns for out in outputs.values()]))
     at = np.searchsorted(grid, truth_t)

@@ -185,7 +185,7 @@ def two_position_meters(C2: float, beta: float, a: tuple[float, float, float], b
     * both biases constant (gamma = 0): D = D_p + min(B_1^2, B_2^2) (10.81)-(10.85);
     * both OU: the four cases (10.68)-(10.80), case 3 with the corrected extra term
       sigma_1 B_2 (2 gamma_2)^(1/2); valid when 2 B_i^2/gamma_i >> sigma_i^2 (10.67).
-    A mix of a constant and an OU bias is not covered by the book (``valid`` is False)."""
+    A mix of a constant and an OU bias is not treated by the book (ValueError)."""
     (sa, Ba, ga), (sb, Bb, gb) = a, b
     require_positive(C2=C2, beta=beta, sigma2_a=sa, sigma2_b=sb)
     require_nonnegative(B2_a=Ba, gamma_a=ga, B2_b=Bb, gamma_b=gb)
@@ -203,9 +203,7 @@ def two_position_meters(C2: float, beta: float, a: tuple[float, float, float], b
             uses=tuple(sorted(used)), invariant=False, values={"D_p": Dp},
         )
     if g1 == 0.0 or g2 == 0.0:
-        return ClosedForm(name="two position meters, mixed biases", equations="(10.61)", D_s=math.nan,
-                          condition="one constant and one OU bias: not covered by the book", valid=False,
-                          uses=(role1, role2), invariant=False, values={"D_p": Dp})
+        raise ValueError("one constant and one OU bias: a case the book does not treat (10.61)-(10.86)")
     valid = 2.0 * B1s / g1 > 10.0 * s1 and 2.0 * B2s / g2 > 10.0 * s2
     r1, r2 = g2 * B1s / (g1 * B2s), g1 * B1s / (g2 * B2s)
     if r1 > 1.0 and r2 > 1.0:

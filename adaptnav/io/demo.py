@@ -1,0 +1,241 @@
+"""``adaptnav demo``: a simulated vehicle, the daemon and a client tool, all over Zenoh on loopback.
+
+In one process: the daemon (router on ``--listen``) with a Rerun logger writing ``--rrd``; a
+:class:`SimPublisher` client that puts the scenario's sensor samples, truth and commands on the
+wire and holds each sensor's liveliness token; and a client that subscribes to the estimates and
+events. The estimator starts from its default priors (only the axis names are configured) and
+learns the rest from the data. At the end it prints what went through and the accuracy check
+of DESIGN's yardsticks: the RMS position error against the simulated truth, the mean predicted
+sigma, and the calibration ratio mean(err² / predicted variance), which is 1 for an honest
+accuracy indication. Runs headless; no viewer is started.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import time
+from argparse import Namespace
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+from adaptnav.config import EngineConfig, VehicleConfig
+from adaptnav.engine import Engine
+from adaptnav.io import messages
+from adaptnav.io.daemon import Daemon
+from adaptnav.io.rerun_log import RerunLogger
+from adaptnav.io.sensor_publisher import PublishStats, SimPublisher
+from adaptnav.io.zenoh_config import check_loopback_endpoint, client_config, open_session
+from adaptnav.sim import SimMessage, TruthTrack, load_scenario, simulate
+from adaptnav.types import Estimate, Event, Truth
+
+SILENCE_PERIODS = 5.0
+"""A sensor silent for this many of its sample intervals drops its liveliness token (a dropout)."""
+_STALL_S = 3.0
+"""Stop waiting for estimates when none has arrived for this long after the last sample went out."""
+
+
+class EstimateCollector:
+    """A Zenoh client that keeps every estimate and event it receives (thread-safe)."""
+
+    def __init__(self, endpoint: str, prefix: str) -> None:
+        self.session = open_session(client_config(endpoint))
+        self.estimates: list[Estimate] = []
+        self.events: list[Event] = []
+        self.params_reports = 0
+        self.last_arrival = time.monotonic()
+        self._lock = threading.Lock()
+        self._subscribers = [
+            self.session.declare_subscriber(f"{prefix}/*/estimate", self._on_estimate),
+            self.session.declare_subscriber(f"{prefix}/*/event", self._on_event),
+            self.session.declare_subscriber(f"{prefix}/*/params", self._on_params),
+        ]
+        self._prefix = prefix
+        self.sync()  # the router now knows these subscriptions
+
+    def sync(self) -> None:
+        """A round trip through the daemon's worker (its state queryable): what the daemon had
+        received before, and published in consequence, has reached this client afterwards."""
+        list(self.session.get(f"{self._prefix}/*/state", timeout=2.0))
+
+    def __enter__(self) -> EstimateCollector:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.session.close()
+
+    @staticmethod
+    def _vehicle(sample: zenoh.Sample) -> str:
+        return str(sample.key_expr).rsplit("/", 2)[-2]
+
+    def _on_estimate(self, sample: zenoh.Sample) -> None:
+        estimate = messages.decode_estimate(sample.payload.to_bytes(), self._vehicle(sample))
+        with self._lock:
+            self.estimates.append(estimate)
+            self.last_arrival = time.monotonic()
+
+    def _on_event(self, sample: zenoh.Sample) -> None:
+        event = messages.decode_event(sample.payload.to_bytes(), self._vehicle(sample))
+        with self._lock:
+            self.events.append(event)
+            self.last_arrival = time.monotonic()
+
+    def _on_params(self, _sample: zenoh.Sample) -> None:
+        with self._lock:
+            self.params_reports += 1
+
+    def wait(self, expected: int, timeout: float) -> None:
+        """Until ``expected`` estimates and sample rejections arrived, or nothing came for a while."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self._lock:
+                rejected = sum(1 for e in self.events if e.type == "input_rejected" and e.sensor is not None)
+                done = len(self.estimates) + rejected >= expected
+                stalled = time.monotonic() - self.last_arrival > _STALL_S
+            if done or stalled:
+                return
+            time.sleep(0.02)
+
+
+@dataclass(frozen=True)
+class AxisAccuracy:
+    """How the estimates of one axis compare with the truth (DESIGN's calibration yardstick)."""
+
+    vehicle: str
+    axis: str
+    n: int
+    rms_error: float
+    mean_sigma: float
+    calibration: float
+    inside_2sigma: float
+
+
+def position_accuracy(
+    estimates: Sequence[Estimate], truth: TruthTrack, vehicle: str, axes: Sequence[str]
+) -> list[AxisAccuracy]:
+    """Per axis: RMS of (estimate - truth), mean predicted sigma, mean(err²/var), share inside 2 sigma.
+
+    The truth is interpolated to each estimate's time (it is reported at every sample time, so
+    the interpolation is exact there); estimates with a zero predicted variance are left out of
+    the ratio.
+    """
+    mine = [e for e in estimates if e.vehicle == vehicle]
+    if not mine:
+        return []
+    t_truth = truth.t_ns / 1e9
+    t = np.array([e.t for e in mine])
+    inside = (t >= t_truth[0]) & (t <= t_truth[-1])
+    result = []
+    for k, axis in enumerate(axes):
+        position = np.array([e.position[k] for e in mine])[inside]
+        variance = np.array([e.var_position[k] for e in mine])[inside]
+        err = position - np.interp(t[inside], t_truth, truth.position[:, k])
+        positive = variance > 0
+        result.append(
+            AxisAccuracy(
+                vehicle=vehicle,
+                axis=axis,
+                n=int(err.size),
+                rms_error=float(np.sqrt(np.mean(err**2))),
+                mean_sigma=float(np.mean(np.sqrt(variance))),
+                calibration=float(np.mean(err[positive] ** 2 / variance[positive])),
+                inside_2sigma=float(np.mean(err**2 <= 4 * variance)),
+            )
+        )
+    return result
+
+
+def _truth_of(message: SimMessage) -> Truth:
+    assert isinstance(message.payload, Truth)
+    return message.payload
+
+
+def run_live(
+    sim_messages: Sequence[SimMessage],
+    axes: dict[str, tuple[str, ...]],
+    listen: str,
+    rrd: str | Path,
+    speed: float = 0.0,
+    prefix: str = "adaptnav",
+    recording_id: str = "adaptnav-demo",
+) -> tuple[PublishStats, EstimateCollector]:
+    """Daemon + publisher + collector over loopback; writes the Rerun recording to ``rrd``."""
+    engine = Engine(EngineConfig(vehicles={v: VehicleConfig(axes=names) for v, names in axes.items()}))
+    logger = RerunLogger(recording_id, axes=axes).save(rrd)
+    try:
+        with Daemon(engine, listen, prefix, rerun=logger), EstimateCollector(listen, prefix) as collector:
+            with SimPublisher(listen, prefix, speed=speed, silence_periods=SILENCE_PERIODS) as publisher:
+                stats = publisher.publish(sim_messages)
+                collector.wait(stats.samples, timeout=60.0 + stats.wall_s)
+            collector.sync()  # the sensors' departures (their tokens went with the publisher) reach us
+        # The daemon never reads truth; the dashboard shows it next to the estimates.
+        for message in sim_messages:
+            if message.topic_kind == "truth":
+                logger.log_truth(message.vehicle, _truth_of(message))
+    finally:
+        logger.close()
+    return stats, collector
+
+
+def _summary(
+    scenario_name: str,
+    duration: float,
+    stats: PublishStats,
+    collector: EstimateCollector,
+    accuracy: list[AxisAccuracy],
+    rrd: str | Path,
+) -> str:
+    rejected = sum(1 for e in collector.events if e.type == "input_rejected")
+    left = sum(1 for e in collector.events if e.type == "sensor_left")
+    lines = [
+        f"adaptnav demo: scenario {scenario_name}, {duration:g} s simulated",
+        f"  sent {stats.samples} samples, {stats.commands} commands and {stats.truths} truth messages"
+        f" in {stats.wall_s:.2f} s; {stats.tokens_dropped} liveliness tokens dropped in dropouts",
+        f"  received {len(collector.estimates)} estimates, {collector.params_reports} parameter reports,"
+        f" {len(collector.events)} events ({left} sensor_left, {rejected} input_rejected)",
+    ]
+    for a in accuracy:
+        lines.append(
+            f"  {a.vehicle}/{a.axis}: RMS position error {a.rms_error:.4g} m,"
+            f" mean predicted sigma {a.mean_sigma:.4g} m,"
+            f" calibration mean(err²/var) {a.calibration:.3g}, inside 2 sigma {100 * a.inside_2sigma:.1f}%"
+        )
+    lines.append(f"  wrote {rrd} (open it with: rerun {rrd})")
+    return "\n".join(lines)
+
+
+def run_demo(args: Namespace) -> int:
+    """``adaptnav demo`` (args: scenario, duration, speed, rrd, listen); 0 when every sample was estimated."""
+    try:
+        listen = check_loopback_endpoint(args.listen)
+        scenario = load_scenario(args.scenario)
+        if args.speed < 0 or (args.duration is not None and not args.duration > 0):
+            raise ValueError("--speed must be >= 0 and --duration > 0")
+    except ValueError as exc:
+        print(f"adaptnav demo: {exc}", file=sys.stderr)
+        return 2
+    duration = scenario.duration if args.duration is None else min(args.duration, scenario.duration)
+    sim = simulate(scenario)
+    sim_messages = [m for m in sim.messages() if m.t < duration]
+    try:
+        stats, collector = run_live(sim_messages, sim.axes, listen, args.rrd, speed=args.speed)
+    except zenoh.ZError as exc:
+        print(
+            f"adaptnav demo: cannot listen on {listen} (is `adaptnav serve` running?): {exc}", file=sys.stderr
+        )
+        return 1
+    accuracy = [
+        a
+        for vehicle, run in sim.vehicles.items()
+        for a in position_accuracy(collector.estimates, run.truth, vehicle, run.axes)
+    ]
+    print(_summary(scenario.name, duration, stats, collector, accuracy, args.rrd))
+    if not collector.estimates or any(not math.isfinite(a.calibration) for a in accuracy):
+        print("adaptnav demo: no usable estimates came back", file=sys.stderr)
+        return 1
+    return 0

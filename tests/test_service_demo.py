@@ -1,0 +1,106 @@
+"""``adaptnav demo``: the whole live path in one process, and its accuracy summary."""
+
+from __future__ import annotations
+
+import socket
+from argparse import Namespace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rerun.chunk import RrdReader
+
+from adaptnav.io.demo import position_accuracy, run_demo
+from adaptnav.sim import TruthTrack, load_scenario, simulate
+from adaptnav.types import Estimate
+
+
+def _free_endpoint() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def _args(tmp_path: Path, **overrides: object) -> Namespace:
+    args = {"scenario": "aircraft_pos_vel", "duration": 60.0, "speed": 0.0, "rrd": str(tmp_path / "demo.rrd")}
+    return Namespace(**{**args, "listen": _free_endpoint(), **overrides})
+
+
+def test_demo_estimates_every_sample_and_writes_the_recording(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = _args(tmp_path)
+    assert run_demo(args) == 0
+    out = capsys.readouterr().out
+    sim = simulate(load_scenario("aircraft_pos_vel"))
+    sent = [m for m in sim.messages() if m.t < 60.0]
+    n_samples = sum(1 for m in sent if m.topic_kind == "sensor")
+    n_truth = sum(1 for m in sent if m.topic_kind == "truth")
+    assert n_samples == 60 * (1 + 5)  # radio at 1 Hz, doppler at 5 Hz
+    assert f"sent {n_samples} samples" in out
+    assert f"received {n_samples} estimates" in out
+    assert "2 sensor_left" in out  # the publisher leaving at the end drops both tokens
+    for axis in ("along", "cross"):
+        line = next(line for line in out.splitlines() if f"aircraft/{axis}:" in line)
+        assert "RMS position error" in line and "calibration mean(err²/var)" in line
+
+    df = (
+        RrdReader(args.rrd)
+        .store()
+        .stream()
+        .collect()
+        .reader(index="seq", contents="/aircraft/**")
+        .to_pandas()
+    )
+    estimates = df["/aircraft/along/position/estimate:Scalars:scalars"].dropna()
+    assert len(estimates) == n_samples
+    assert len(df["/aircraft/cross/position/truth:Scalars:scalars"].dropna()) == n_truth
+    assert len(df["/aircraft/along/position/radio:Scalars:scalars"].dropna()) == 60
+    assert all(lo <= mid <= hi for lo, mid, hi in estimates)
+
+
+def test_demo_refuses_bad_arguments(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert run_demo(_args(tmp_path, scenario="no_such_scenario")) == 2
+    assert "unknown scenario 'no_such_scenario'" in capsys.readouterr().err
+    assert run_demo(_args(tmp_path, listen="tcp/0.0.0.0:7447")) == 2
+    assert "not a loopback" in capsys.readouterr().err
+    assert run_demo(_args(tmp_path, speed=-1.0)) == 2
+    assert not (tmp_path / "demo.rrd").exists()
+
+
+def test_demo_reports_a_busy_port(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        args = _args(tmp_path, listen=f"tcp/127.0.0.1:{s.getsockname()[1]}")
+        assert run_demo(args) == 1
+    assert "cannot listen" in capsys.readouterr().err
+
+
+def _estimate(t: float, position: tuple[float, ...], var: tuple[float, ...]) -> Estimate:
+    zeros = (0.0,) * len(position)
+    return Estimate("v1", t, 0, position, zeros, var, zeros, ("p",), "normal")
+
+
+def test_position_accuracy_against_hand_computed_values() -> None:
+    truth = TruthTrack(
+        t_ns=np.array([0, 1_000_000_000, 2_000_000_000, 3_000_000_000]),
+        position=np.array([[0.0, 5.0], [10.0, 5.0], [20.0, 5.0], [30.0, 5.0]]),
+        velocity=np.array([[10.0, 0.0]] * 4),
+    )
+    estimates = [
+        _estimate(0.5, (5.0 + 3.0, 5.0), (9.0, 1.0)),  # truth interpolated to 5.0: error 3 = 1 sigma
+        _estimate(1.0, (10.0 - 4.0, 5.0 + 1.0), (4.0, 1.0)),  # error -4 = 2 sigma
+        _estimate(2.0, (20.0 + 6.0, 5.0), (4.0, 0.0)),  # error 6 = 3 sigma; zero variance on axis 1
+        _estimate(9.0, (0.0, 0.0), (1.0, 1.0)),  # after the truth ends: left out
+    ]
+    along, cross = position_accuracy(estimates, truth, "v1", ("along", "cross"))
+    assert (along.n, cross.n) == (3, 3)
+    assert along.rms_error == pytest.approx(np.sqrt((9 + 16 + 36) / 3))
+    assert along.mean_sigma == pytest.approx((3 + 2 + 2) / 3)
+    assert along.calibration == pytest.approx((1 + 4 + 9) / 3)
+    assert along.inside_2sigma == pytest.approx(2 / 3)
+    assert cross.rms_error == pytest.approx(np.sqrt(1 / 3))
+    assert cross.calibration == pytest.approx((0 + 1) / 2)  # the zero-variance estimate is left out
+    assert cross.inside_2sigma == pytest.approx(1.0)
+    assert position_accuracy(estimates, truth, "other", ("along",)) == []
