@@ -360,7 +360,7 @@ LAX_SALT = [
 BAD_COMMANDS = [
     ("v1", 24.0, b'{"type":"sensor_off","sensor":"a b"}', "command: sensor not a name"),
     ("v1", 25.0, b'{"sensor":"gnss"}', "command: missing field 'type'"),
-    ("v2", 26.0, b'{"type":"sensor_off","sensor":"lidar","t":26.0}', "unknown sensor"),
+    ("v2", 26.0, b'{"type":"self_destruct","t":26.0}', "unknown command 'self_destruct'"),
 ]
 # Ignored: not read by replay at all.
 OLD_ESTIMATE = Estimate("v1", 27.0, 1, (0.0,), (0.0,), (1.0,), (1.0,), (), "normal")
@@ -510,7 +510,7 @@ def test_the_config_file_is_used(tmp_path, capsys):
     outputs = _outputs(out)
     assert "adaptnav/v1/estimate" not in outputs  # every 2-axis sample disagrees with the configured 3 axes
     assert len(outputs["adaptnav/v2/estimate"]) == 360
-    assert "962 input_rejected" in capsys.readouterr().err  # 960 samples, 2 commands for its dvl
+    assert "960 input_rejected" in capsys.readouterr().err  # its commands only announce the dvl
     with open(out, "rb") as f:
         (record,) = make_reader(f).iter_metadata()
     assert record.metadata == {"axes.v1": "x,y,z", "axes.v2": "along"}  # the configuration wins

@@ -267,7 +267,8 @@ def test_state_queryable_answers_per_vehicle(daemon: Daemon, listener: Listener,
     }
     assert set(everyone) == {"adaptnav/v1/state", "adaptnav/v2/state"}
     assert everyone["adaptnav/v2/state"]["estimate"]["t"] == pytest.approx(7.45)
-    assert list(listener.session.get("adaptnav/nobody/state", timeout=1.0)) == []
+    (unknown,) = listener.session.get("adaptnav/nobody/state", timeout=1.0)
+    assert json.loads(unknown.ok.payload.to_bytes()) == {"vehicle": "nobody", "known": False}
     assert daemon.stats.queries >= 4
 
 

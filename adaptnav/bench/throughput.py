@@ -1,11 +1,11 @@
 """Throughput benchmark: samples per second on one core, as ratios against a baseline in the same run.
 
-Method (printed with the figures): the scenario ``aircraft_pos_vel_ins`` (one vehicle, three sensors:
+Method (printed with the figures): the scenario ``aircraft_pos_vel_ins`` (one vehicle, two axes, three sensors:
 position, velocity, astro-inertial accelerometer) is simulated once. Three loops process its samples:
 
-* baseline: a filterpy ``KalmanFilter`` on the same assembled model, ``predict()`` + ``update(z, R, H)``
-  per sample, with the Van Loan matrices of each step length precomputed (so it does the minimum a
-  Kalman filter must do);
+* baseline: a filterpy ``KalmanFilter`` per axis on the same assembled model (the book's decoupled
+  axes), ``predict()`` + ``update(z, R, H)`` per sample and axis, with the Van Loan matrices of each
+  step length precomputed (so it does the minimum a Kalman filter must do);
 * engine: ``Engine.feed`` for every sample (validation, structure, predict, update, estimate and
   variance, events);
 * replay: ``adaptnav replay`` of the recorded MCAP file, end to end (read and decode, validate, engine,
@@ -49,6 +49,7 @@ class Throughput:
 
 
 def _filterpy_loop(samples, config):
+    """The baseline: one filterpy KalmanFilter per axis (the book's decoupled axes), same model."""
     from filterpy.kalman import KalmanFilter
 
     vehicle = samples[0][0]
@@ -58,12 +59,16 @@ def _filterpy_loop(samples, config):
     params = {name: config.sensor_for(vehicle, name, kind) for name, kind in sensors.items()}
     model = assemble(config.motion_for(vehicle), params)
     steps = DiscretizationCache(model.F, model.Qc)
-    kf = KalmanFilter(dim_x=model.n, dim_z=1)
-    kf.P = model.P0 + np.diag(np.where(model.diffuse, 1e10, 0.0))
+    axes = len(samples[0][2].value)
+    filters = []
+    for _ in range(axes):
+        kf = KalmanFilter(dim_x=model.n, dim_z=1)
+        kf.P = model.P0 + np.diag(np.where(model.diffuse, 1e10, 0.0))
+        filters.append(kf)
     H = {name: model.measurements[name].h.reshape(1, -1) for name in sensors}
-    R = {name: np.array([[max(model.measurements[name].sigma2, 1e-12) / 0.1]]) for name in sensors}
+    R = {name: np.array([[params[name].sigma2 / (params[name].period or 0.1)]]) for name in sensors}
     mats = {}
-    for dt in {round(b[2].t - a[2].t, 9) for a, b in zip(samples, samples[1:])}:
+    for dt in {round(b[2].t - a[2].t, 9) for a, b in zip(samples, samples[1:], strict=False)}:
         Phi, _, Qd = steps.step(dt)
         mats[dt] = (Phi, Qd)
     z = np.zeros(1)
@@ -73,11 +78,12 @@ def _filterpy_loop(samples, config):
         for _, sensor, s in samples:
             dt = round(s.t - t_prev, 9)
             t_prev = s.t
-            if dt > 0:
-                kf.F, kf.Q = mats[dt]
-                kf.predict()
-            z[0] = s.value[0]
-            kf.update(z, R=R[sensor], H=H[sensor])
+            for kf, value in zip(filters, s.value, strict=True):
+                if dt > 0:
+                    kf.F, kf.Q = mats[dt]
+                    kf.predict()
+                z[0] = value
+                kf.update(z, R=R[sensor], H=H[sensor])
 
     return run
 

@@ -6,6 +6,7 @@ exponential of the block matrix [[-F, Qc], [0, F^T]] dt. No Euler steps anywhere
 
 from __future__ import annotations
 
+import math
 from collections import OrderedDict
 
 import numpy as np
@@ -13,15 +14,27 @@ from scipy.linalg import expm
 
 
 def van_loan(F: np.ndarray, Qc: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Transition matrix and process-noise covariance of one step of length ``dt`` >= 0."""
+    """Transition matrix and process-noise covariance of one step of length ``dt`` >= 0.
+
+    Long steps are done by scaling and squaring: the block exponential is taken for dt / 2^k with
+    ||F|| dt / 2^k <= 1/2, then Phi(2h) = Phi(h)^2 and Qd(2h) = Phi(h) Qd(h) Phi(h)^T + Qd(h). One
+    exponential over a long step would lose digits, because its blocks grow like exp(||F|| dt)
+    before they cancel.
+    """
     n = F.shape[0]
+    norm = float(np.abs(F).sum(axis=1).max()) * dt if n else 0.0
+    k = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
+    h = dt / 2**k
     M = np.zeros((2 * n, 2 * n))
     M[:n, :n] = -F
     M[:n, n:] = Qc
     M[n:, n:] = F.T
-    E = expm(M * dt)
+    E = expm(M * h)
     Phi = E[n:, n:].T
     Qd = Phi @ E[:n, n:]
+    for _ in range(k):
+        Qd = Phi @ Qd @ Phi.T + Qd
+        Phi = Phi @ Phi
     Qd = 0.5 * (Qd + Qd.T)
     return Phi, Qd
 

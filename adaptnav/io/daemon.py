@@ -39,11 +39,17 @@ from adaptnav.io import messages
 from adaptnav.io.mcap_io import RecordingWriter, seconds_to_ns
 from adaptnav.io.rerun_log import RerunLogger
 from adaptnav.io.zenoh_config import check_loopback_endpoint, open_session, router_config
-from adaptnav.types import Estimate, Event, Output, ParamReport
+from adaptnav.types import Estimate, Output
 
 log = logging.getLogger(__name__)
 
 _IDLE_POLL_S = 0.1
+_MAX_MCAP_S = (2**63 - 1) / 1e9
+
+
+def _mcap_time_ns(t: float | None, fallback_ns: int) -> int:
+    """``t`` in ns for an MCAP time field (unsigned), or ``fallback_ns`` when there is no ``t`` that fits."""
+    return seconds_to_ns(t) if t is not None and 0.0 <= t < _MAX_MCAP_S else fallback_ns
 
 
 @dataclass(frozen=True, slots=True)
@@ -135,20 +141,20 @@ class Daemon:
         """Stop taking input, let the worker finish what is queued, flush the logger, close Zenoh."""
         if self._session is None:
             return
-        for entity in self._declared:
-            entity.undeclare()
-        self._declared = []
-        self._queue.put(_STOP)
-        assert self._worker is not None
-        self._worker.join()
-        self._worker = None
-        if self.rerun is not None:
-            self.rerun.flush()
-        for publisher in self._publishers.values():
-            publisher.undeclare()
-        self._publishers.clear()
-        self._session.close()
-        self._session = None
+        try:
+            for entity in self._declared:
+                entity.undeclare()
+            self._declared = []
+            self._queue.put(_STOP)
+            assert self._worker is not None
+            self._worker.join()
+            self._worker = None
+            if self.rerun is not None:
+                self.rerun.flush()
+        finally:
+            self._publishers.clear()
+            self._session.close()  # also undeclares whatever is left
+            self._session = None
 
     # callbacks (Zenoh threads): stamp and enqueue, nothing else -----------------------------------
 
@@ -203,7 +209,7 @@ class Daemon:
                 publish_ns = item.receive_ns
             else:
                 outputs = self.engine.feed(vehicle, sensor, parsed)
-                publish_ns = seconds_to_ns(parsed.t)
+                publish_ns = _mcap_time_ns(parsed.t, item.receive_ns)
                 if self.rerun is not None and any(isinstance(out, Estimate) for out in outputs):
                     self.rerun.log_sample(vehicle, sensor, parsed)
         else:
@@ -213,10 +219,10 @@ class Daemon:
                 publish_ns = item.receive_ns
             else:
                 outputs = self.engine.command(vehicle, command)
-                publish_ns = item.receive_ns if command.t is None else seconds_to_ns(command.t)
+                publish_ns = _mcap_time_ns(command.t, item.receive_ns)
+        self._publish(outputs)
         if self.recorder is not None:
             self.recorder.write(item.key, item.data, item.receive_ns, publish_ns)
-        self._publish(outputs)
 
     def _reject(self, vehicle: str, sensor: str | None, rejection: messages.Rejection) -> list[Output]:
         self.stats.rejected += 1
@@ -232,10 +238,19 @@ class Daemon:
         self._publish(self.engine.sensor_alive(vehicle, sensor, item.alive, None))
 
     def _handle_query(self, query: zenoh.Query) -> None:
-        """Reply with the state of every known vehicle whose state key matches the query."""
+        """Reply with the state of each vehicle the query names.
+
+        A query for one vehicle (``<prefix>/v1/state``) always gets one reply, ``"known": false``
+        for a vehicle never heard of; a wildcard query gets one reply per known vehicle.
+        """
         self.stats.queries += 1
         try:
-            for vehicle in sorted(self._vehicles):
+            parts = messages.parse_topic(str(query.key_expr))
+            if parts is not None and parts.prefix == self.prefix:
+                vehicles = [parts.vehicle]
+            else:
+                vehicles = sorted(self._vehicles)
+            for vehicle in vehicles:
                 key = zenoh.KeyExpr(messages.topic(self.prefix, vehicle, "state"))
                 if key.intersects(query.key_expr):
                     state = json.dumps(self.engine.state(vehicle), allow_nan=False)
@@ -244,22 +259,23 @@ class Daemon:
             query.drop()
 
     def _publish(self, outputs: list[Output]) -> None:
+        published = []
         for output in outputs:
-            if isinstance(output, Estimate):
-                kind, data = "estimate", messages.encode_estimate(output)
-            elif isinstance(output, ParamReport):
-                kind, data = "params", messages.encode_params(output)
-            elif isinstance(output, Event):
-                kind, data = "event", messages.encode_event(output)
-            else:
-                raise TypeError(f"engine returned {output!r}")
+            try:
+                kind, data = messages.encode_output(output)
+            except ValueError:  # NaN or a negative variance: never put on the wire
+                self.stats.errors += 1
+                log.exception("output not published: %r", output)
+                continue
             key = messages.topic(self.prefix, output.vehicle, kind)
             self._publisher(key).put(data)
+            published.append(output)
             self.stats.outputs += 1
             if self.recorder is not None:
-                self.recorder.write(key, data, time.time_ns(), seconds_to_ns(output.t))
+                now_ns = time.time_ns()
+                self.recorder.write(key, data, now_ns, _mcap_time_ns(output.t, now_ns))
         if self.rerun is not None:
-            self.rerun.log_outputs(outputs)
+            self.rerun.log_outputs(published)
 
     def _publisher(self, key: str) -> zenoh.Publisher:
         publisher = self._publishers.get(key)

@@ -59,7 +59,9 @@ def build_blueprint(
 
 
 def save_blueprint(
-    path: str | Path, vehicles: Sequence[str] = ("v1",), axes: Sequence[str] = ("axis0",)
+    path: str | Path,
+    vehicles: Sequence[str] = ("v1",),
+    axes: Sequence[str] | Mapping[str, Sequence[str]] = ("axis0",),
 ) -> Path:
     """Write the dashboard as a ``.rbl`` file that the viewer opens next to a recording."""
     path = Path(path)

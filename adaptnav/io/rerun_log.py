@@ -16,6 +16,7 @@ A logger is not thread-safe: one thread (the daemon's worker) owns it. It never 
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Iterable, Mapping, Sequence
@@ -30,6 +31,8 @@ from adaptnav.io import rerun_entities as ent
 from adaptnav.io.mcap_io import seconds_to_ns
 from adaptnav.io.rerun_blueprint import APP_ID, build_blueprint
 from adaptnav.types import Estimate, Event, Output, ParamReport, SensorSample, Truth
+
+log = logging.getLogger(__name__)
 
 _ESTIMATE_COLOURS = ([120, 170, 255], [0, 90, 255], [120, 170, 255])
 _ESTIMATE_WIDTHS = (1.0, 2.0, 1.0)
@@ -191,9 +194,16 @@ class RerunLogger:
     # buffering ---------------------------------------------------------------------------------
 
     def flush(self) -> None:
-        """Send every buffered row and wait until the sinks have taken it."""
+        """Send every buffered row and wait until the sinks have taken it.
+
+        A viewer that cannot be reached is not an error of the estimator: Rerun's complaint (a
+        gRPC sink that never connected raises after about 6 s) is logged, not raised.
+        """
         self._send()
-        self.recording.flush()
+        try:
+            self.recording.flush()
+        except RuntimeError as exc:
+            log.warning("Rerun sink not flushed: %s", exc)
 
     def close(self) -> None:
         """Flush and detach from the sinks (the ``.rrd`` file is complete afterwards)."""

@@ -29,7 +29,7 @@ from adaptnav.models.statespace import StateSpaceModel
 from adaptnav.synthesis.closed_forms import kappa_squared, mistuning_ratio
 from adaptnav.synthesis.reduction import reduce_constants
 from adaptnav.synthesis.riccati import steady_state
-from adaptnav.synthesis.subspace import complement, unobservable_subspace
+from adaptnav.synthesis.subspace import complement, touches, unobservable_subspace
 from adaptnav.synthesis.system import continuous_system
 
 DEFAULT_FACTORS: tuple[float, ...] = (0.1, 0.3, 3.0, 10.0)
@@ -70,7 +70,7 @@ def mistuned_variances(true_model: StateSpaceModel, design_model: StateSpaceMode
     Pe = Wd @ Sigma[nq:, nq:] @ Wd.T
     out = []
     for row, const in ((true.position, red.constant_s), (true.velocity, red.constant_v)):
-        if design.unbounded.shape[1] and np.abs(row @ design.unbounded).max() > 1e-8 * max(1.0, np.abs(row).max()):
+        if touches(row, design.unbounded):
             out.append(math.inf)
         else:
             out.append(max(float(row @ Pe @ row), 0.0) + const)
@@ -141,7 +141,8 @@ def criticality(motion: MotionParams, sensors: Mapping[str, SensorParams], param
     opt = steady_state(true_model, names)
     dm, ds = mistune(motion, sensors, parameter, factor)
     D_s, D_v = mistuned_variances(true_model, assemble(dm, ds), names)
-    return Mistuning(parameter, factor, D_s, opt.D_s, D_v, opt.D_v, _closed_form(motion, sensors, parameter, factor))
+    book = _closed_form(motion, sensors, parameter, factor)
+    return Mistuning(parameter, factor, D_s, opt.D_s, D_v, opt.D_v, book)
 
 
 def criticality_table(motion: MotionParams, sensors: Mapping[str, SensorParams],
@@ -150,7 +151,9 @@ def criticality_table(motion: MotionParams, sensors: Mapping[str, SensorParams],
     return [criticality(motion, sensors, p, f) for p in tunable_parameters(motion, sensors) for f in factors]
 
 
-def _closed_form(motion: MotionParams, sensors: Mapping[str, SensorParams], parameter: str, factor: float) -> float | None:
+def _closed_form(
+    motion: MotionParams, sensors: Mapping[str, SensorParams], parameter: str, factor: float
+) -> float | None:
     if motion.kind != "stationary_velocity" or len(sensors) != 1:
         return None
     (name, p), = sensors.items()

@@ -107,7 +107,9 @@ def _limit_rows(F: np.ndarray, N: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return FN, zero_eigenspace_projector(FN)
 
 
-def _added_variance(hN: np.ndarray, limit: tuple[np.ndarray, np.ndarray], cov: tuple[np.ndarray, np.ndarray]) -> float:
+def _added_variance(
+    hN: np.ndarray, limit: tuple[np.ndarray, np.ndarray], cov: tuple[np.ndarray, np.ndarray]
+) -> float:
     """lim_t h e^{F t} V Cov V^T e^{F^T t} h^T for an output row already expressed on N (hN = h V)."""
     if np.abs(hN).max(initial=0.0) < _ZERO:
         return 0.0

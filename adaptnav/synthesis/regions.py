@@ -166,7 +166,8 @@ def _dispatch(
         return cf.astro_inertial(C2, beta, p.sigma2, p.Omega), {"astro": n}
     if kinds == ("position", "velocity"):
         (n1, p1), (n2, p2) = by["position"][0], by["velocity"][0]
-        form = cf.position_velocity(C2, beta, p1.sigma2, p2.sigma2, p1.B2, p1.gamma, p2.B2, p2.gamma, m.var_c0)
+        form = cf.position_velocity(C2, beta, p1.sigma2, p2.sigma2, p1.B2, p1.gamma, p2.B2, p2.gamma,
+                                    m.var_c0)
         return form, {"position": n1, "velocity": n2}
     if kinds == ("astro", "position"):
         (n1, p1), (n3, p3) = by["position"][0], by["astro"][0]
@@ -184,7 +185,8 @@ def _dispatch(
         (na, pa), (nb, pb) = by["position"]
         if (pa.gamma == 0.0) != (pb.gamma == 0.0):
             return None
-        form = cf.two_position_meters(C2, beta, (pa.sigma2, pa.B2, pa.gamma), (pb.sigma2, pb.B2, pb.gamma), m.var_c0)
+        form = cf.two_position_meters(C2, beta, (pa.sigma2, pa.B2, pa.gamma), (pb.sigma2, pb.B2, pb.gamma),
+                                      m.var_c0)
         return form, {"a": na, "b": nb}
     return None
 

@@ -49,7 +49,8 @@ def _inputs(args: argparse.Namespace) -> tuple[MotionParams, dict[str, SensorPar
 
         vehicle = load_scenario(args.scenario).vehicles[0]
         motion = parse_motion(args.motion) if args.motion else vehicle.motion
-        return motion, {s.name: s.params for s in vehicle.sensors}, f"scenario {args.scenario}, vehicle {vehicle.name}"
+        source = f"scenario {args.scenario}, vehicle {vehicle.name}"
+        return motion, {s.name: s.params for s in vehicle.sensors}, source
     if not args.sensor:
         raise ValueError("no sensors: give a scenario or at least one --sensor KIND:k=v,...")
     return parse_motion(args.motion), parse_sensors(args.sensor), "command line"
@@ -119,7 +120,8 @@ def _steady_state(ss: SteadyState) -> str:
     extra = f" (grows by {growth:.6g} m^2/s, dead reckoning (8.22))" if growth is not None else ""
     lines.append(_var("position variance D_s", ss.D_s, "m", extra))
     lines.append(_var("velocity variance D_v", ss.D_v, "m/s"))
-    lines.append("  poles: " + ", ".join(_complex(p) for p in sorted(ss.poles, key=lambda z: (abs(z.real), z.imag))))
+    poles = sorted(ss.poles, key=lambda z: (abs(z.real), z.imag))
+    lines.append("  poles: " + ", ".join(_complex(p) for p in poles))
     lines.append(f"  time constant T = 1/min|Re pole| = {_g(ss.time_constant)} s (3.139)")
     return "\n".join(lines)
 
@@ -147,10 +149,11 @@ def _transfer(ss: SteadyState) -> str:
     summ = summarize(ss)
     cut = "none (the signal path does not roll off)" if summ.cutoff is None else f"{summ.cutoff:.6g} rad/s"
     lines += [
-        f"  dominant signal path: {summ.dominant}; cut-off (-3 dB) {cut}; omega_0 {summ.natural_frequency:.6g} rad/s",
+        f"  dominant signal path: {summ.dominant}; cut-off (-3 dB) {cut}; "
+        f"omega_0 {summ.natural_frequency:.6g} rad/s",
         f"  time constant T = {_g(summ.time_constant)} s",
-        f"  invariance residual sup|1 - sum H_i K_i| = {summ.invariance_residual:.4g} (4.28)"
-        + (" : invariant to the motion" if summ.invariance_residual < INVARIANT_RESIDUAL else " : not invariant"),
+        f"  invariance residual sup|1 - sum H_i K_i| = {summ.invariance_residual:.4g} (4.28): "
+        + ("invariant to the motion" if summ.invariance_residual < INVARIANT_RESIDUAL else "not invariant"),
     ]
     return "\n".join(lines)
 
@@ -180,20 +183,24 @@ def _structure(a: StructureAnalysis) -> str:
         inv = "invariant" if a.book.invariant else "not invariant"
         lines.append(f"  book region: uses {' + '.join(a.book_uses) or 'none'}, {inv} to the signal")
     inv = "invariant" if a.invariant else "not invariant"
-    lines.append(f"  Riccati: uses {' + '.join(a.used) or 'none'} (dropping a sensor costs > {100 * USED_LOSS:g}% "
-                 f"rms); {inv} (residual {a.invariance_residual:.4g}, threshold {INVARIANT_RESIDUAL:g})")
+    lines.append(f"  Riccati: uses {' + '.join(a.used) or 'none'} (dropping a sensor costs > "
+                 f"{100 * USED_LOSS:g}% rms); {inv} (residual {a.invariance_residual:.4g}, "
+                 f"threshold {INVARIANT_RESIDUAL:g})")
     best = a.best_single
-    lines.append(f"  best single sensor: {best.sensors[0]} (D_s {_g(best.D_s)} m^2, rms loss x{_g(best.loss)})")
+    lines.append(f"  best single sensor: {best.sensors[0]} (D_s {_g(best.D_s)} m^2, "
+                 f"rms loss x{_g(best.loss)})")
     if a.alternatives:
         lines.append("  alternatives (rms loss alpha = sqrt(D_s / D_s,opt), (9.43)):")
         for alt in a.alternatives:
-            lines.append(f"    {' + '.join(alt.sensors):<32} D_s {_g(alt.D_s):>12} m^2   alpha {_g(alt.loss)}")
+            name = " + ".join(alt.sensors)
+            lines.append(f"    {name:<32} D_s {_g(alt.D_s):>12} m^2   alpha {_g(alt.loss)}")
     return "\n".join(lines)
 
 
 def _criticality(table: Sequence[Mistuning], factors: Sequence[float]) -> str:
     lines = ["criticality: rms growth of the position error when one parameter is designed at",
-             "factor x its true value (velocity error when the position is unbounded); [book (kappa^-3 + 3 kappa)/4]"]
+             "factor x its true value (velocity error when the position is unbounded);",
+             "in brackets the book's (kappa^-3 + 3 kappa)/4 (§6.5)"]
     header = f"  {'parameter':<18}" + "".join(f"{'x' + format(f, 'g'):>18}" for f in factors)
     lines.append(header)
     params = list(dict.fromkeys(m.parameter for m in table))

@@ -34,11 +34,8 @@ from adaptnav.models.assembly import assemble
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.models.statespace import StateSpaceModel
 from adaptnav.synthesis.reduction import Reduction, reduce_constants
-from adaptnav.synthesis.subspace import complement, unobservable_subspace
+from adaptnav.synthesis.subspace import complement, touches, unobservable_subspace
 from adaptnav.synthesis.system import ContinuousSystem, continuous_system
-
-_TOUCH = 1e-8
-"""An output row whose component along an unbounded direction exceeds this is unbounded."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,7 +75,7 @@ class SteadyState:
 
     def variance(self, row: np.ndarray) -> float:
         """Steady error variance of the core functional ``row`` (inf when it grows without bound)."""
-        if self.unbounded.shape[1] and np.abs(row @ self.unbounded).max() > _TOUCH * max(1.0, np.abs(row).max()):
+        if touches(row, self.unbounded):
             return math.inf
         return max(float(row @ self.P @ row), 0.0)
 
@@ -143,7 +140,7 @@ def steady_state(model: StateSpaceModel, sensors: Sequence[str] | None = None) -
     K = W @ Ko + N @ KN
     P = W @ Po @ W.T
     growth = None
-    if np.abs(FNN).max() < _TOUCH * max(1.0, np.abs(F).max()):
+    if np.abs(FNN).max() < 1e-8 * max(1.0, np.abs(F).max()):
         growth = FNo @ X.T + X @ FNo.T + N.T @ Q @ N - KN @ R @ KN.T
     return SteadyState(sys0, K, P, np.linalg.eigvals(Ao), N, growth, red)
 
@@ -188,7 +185,7 @@ class DiscreteSteadyState:
         return P
 
     def variance(self, row: np.ndarray, P: np.ndarray) -> float:
-        if self.unbounded.shape[1] and np.abs(row @ self.unbounded).max() > _TOUCH * max(1.0, np.abs(row).max()):
+        if touches(row, self.unbounded):
             return math.inf
         return max(float(row @ P @ row), 0.0)
 

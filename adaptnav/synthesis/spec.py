@@ -41,7 +41,9 @@ def _value(key: str, text: str, what: str) -> float | str | None:
         raise ValueError(f"{what}: {key}={text!r} is not a number") from None
 
 
-def _validated(cls: type[MotionParams] | type[SensorParams], data: dict, what: str) -> MotionParams | SensorParams:
+def _validated(
+    cls: type[MotionParams] | type[SensorParams], data: dict, what: str
+) -> MotionParams | SensorParams:
     try:
         return cls.model_validate(data)
     except ValidationError as exc:

@@ -75,3 +75,10 @@ def zero_eigenspace_projector(A: np.ndarray, tol: float = 1e-7) -> np.ndarray:
     select = np.zeros((k, k))
     select[:nz, :nz] = np.eye(nz)
     return np.real(basis @ select @ np.linalg.inv(basis))
+
+
+def touches(row: np.ndarray, basis: np.ndarray, tol: float = 1e-8) -> bool:
+    """Whether the functional ``row`` has a component along span(basis) (orthonormal columns)."""
+    if basis.shape[1] == 0:
+        return False
+    return bool(np.abs(row @ basis).max() > tol * max(1.0, float(np.abs(row).max())))

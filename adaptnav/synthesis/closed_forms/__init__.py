@@ -39,7 +39,10 @@ from adaptnav.synthesis.closed_forms.single import (
     undamped_schuler,
     velocity_meter,
 )
-from adaptnav.synthesis.closed_forms.transient import position_initial_segment, position_velocity_initial_segment
+from adaptnav.synthesis.closed_forms.transient import (
+    position_initial_segment,
+    position_velocity_initial_segment,
+)
 
 __all__ = [
     "ClosedForm",

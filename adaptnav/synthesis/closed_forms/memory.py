@@ -30,7 +30,8 @@ def memory_a_priori(C2: float, beta: float, t: float, var_c0: float = 0.0, var_c
 
 def memory_known_initial(C2: float, beta: float, t: float, var_c1: float) -> ClosedForm:
     """Exactly known s(0) and ds/dt(0) (5.10)-(5.14), with C1bar^2 = C1^2 + C^2:
-    D_s = C1^2 C^2/C1bar^2 t^2 + C^2/(beta^2 C1bar^2){2 C1^2[e^{-bt}(bt + 1) - 1] + C^2(2bt - 3 + 4e^{-bt} - e^{-2bt})},
+    D_s = C1^2 C^2/C1bar^2 t^2
+          + C^2/(beta^2 C1bar^2){2 C1^2[e^{-bt}(bt + 1) - 1] + C^2(2bt - 3 + 4e^{-bt} - e^{-2bt})},
     D_v = C^2/C1bar^2 [2 C1^2 (1 - e^{-bt}) + C^2 (1 - e^{-2bt})]; the weights (5.12) forget ds/dt(0)."""
     require_positive(C2=C2, beta=beta)
     require_nonnegative(t=t, var_c1=var_c1)
@@ -42,16 +43,18 @@ def memory_known_initial(C2: float, beta: float, t: float, var_c1: float) -> Clo
     return ClosedForm(
         name="memory mode, exact s(0) and v(0)", equations="(5.10)-(5.20)", D_s=Ds, D_v=Dv,
         condition="exact initial conditions", corrected="(5.16): second-order terms", uses=(), invariant=True,
-        values={"a_s": (var_c1 * beta * t - C2 * math.expm1(-beta * t)) / (beta * Cb2), "a_v": (var_c1 + C2 * E) / Cb2},
+        values={"a_s": (var_c1 * beta * t - C2 * math.expm1(-beta * t)) / (beta * Cb2),
+                "a_v": (var_c1 + C2 * E) / Cb2},
     )
 
 
-def memory_known_history(C2: float, beta: float, dt: float, T: float = math.inf, var_c1: float = 0.0) -> ClosedForm:
+def memory_known_history(C2: float, beta: float, dt: float, T: float = math.inf,
+                         var_c1: float = 0.0) -> ClosedForm:
     """Path known exactly on (0, T), extrapolated by dt = t - T (5.35), corrected (5.37):
     P_c1 = 2 C1^2 C^2 / (C1^2 (2 + beta T) + 2 C^2) is the posterior variance of the mean velocity,
-    D_s = P_c1 [dt - (1 - E)/beta]^2 + (C^2/beta^2)(2 beta dt - 3 + 4E - E^2), D_v = P_c1 (1 - E)^2 + C^2 (1 - E^2),
-    E = e^{-beta dt}. T = inf gives (5.38) (corrected C^2/beta -> C^2/beta^2); for small dt,
-    D_s ~ (2/3) C^2 beta dt^3 (5.39)."""
+    D_s = P_c1 [dt - (1 - E)/beta]^2 + (C^2/beta^2)(2 beta dt - 3 + 4E - E^2),
+    D_v = P_c1 (1 - E)^2 + C^2 (1 - E^2), E = e^{-beta dt}. T = inf gives (5.38) (corrected
+    C^2/beta -> C^2/beta^2); for small dt, D_s ~ (2/3) C^2 beta dt^3 (5.39)."""
     require_positive(C2=C2, beta=beta)
     require_nonnegative(dt=dt, var_c1=var_c1)
     if not T >= 0.0:

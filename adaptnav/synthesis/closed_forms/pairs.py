@@ -49,7 +49,8 @@ def position_velocity(C2: float, beta: float, sigma2_1: float, sigma2_2: float, 
         bias = slow_bias(B2_1, gamma_1, var_c0) + (B2_2 / rho**2 if gamma_2 > 0.0 else 0.0)
         return ClosedForm(
             name="position + velocity, region 1", equations="(9.32)-(9.40)", D_s=s1 * s2 + bias,
-            T=1.0 / rho, condition="sigma_2^2 < (2 beta)^1/2 C sigma_1 (9.32), sigma_2 < (beta/2)^-1/2 C (8.13)",
+            T=1.0 / rho,
+            condition="sigma_2^2 < (2 beta)^1/2 C sigma_1 (9.32), sigma_2 < (beta/2)^-1/2 C (8.13)",
             corrected="(9.10)/(9.28): constant term 2 beta C^2/sigma_1^2; (4.49): K_1 sign",
             uses=("position", "velocity"), invariant=True, values={"rho": rho, **vals},
         )
@@ -81,11 +82,14 @@ class PositionVelocityOptimum:
     K2: TransferFunction
 
 
-def position_velocity_optimum(C2: float, beta: float, sigma2_1: float, sigma2_2: float) -> PositionVelocityOptimum:
+def position_velocity_optimum(
+    C2: float, beta: float, sigma2_1: float, sigma2_2: float
+) -> PositionVelocityOptimum:
     """xi_1,2: left-half-plane roots of xi^4 - (2 beta C^2/sigma_2^2) xi^2 + 2 beta C^2/sigma_1^2 = 0
     (9.28, corrected);
     K_1 = [-(1 - a)(xi_1 + xi_2) s + xi_1 xi_2] / D, K_2 = a [s - (xi_1 + xi_2)] / D,
-    D = s^2 - (xi_1 + xi_2) s + xi_1 xi_2, a = (2 beta)^(1/2) C sigma_1 / (sigma_2^2 + (2 beta)^(1/2) C sigma_1);
+    D = s^2 - (xi_1 + xi_2) s + xi_1 xi_2,
+    a = (2 beta)^(1/2) C sigma_1 / (sigma_2^2 + (2 beta)^(1/2) C sigma_1);
     the error transfer 1 - K_1 - s K_2 = (1 - a) s^2 / D (9.31). Valid for beta << rho."""
     require_positive(C2=C2, beta=beta, sigma2_1=sigma2_1, sigma2_2=sigma2_2)
     q = 2.0 * beta * C2
@@ -104,7 +108,8 @@ def position_velocity_optimum(C2: float, beta: float, sigma2_1: float, sigma2_2:
     )
 
 
-def position_astro(C2: float, beta: float, sigma2_1: float, sigma2_3: float, Omega: float = SCHULER_OMEGA) -> ClosedForm:
+def position_astro(C2: float, beta: float, sigma2_1: float, sigma2_3: float,
+                   Omega: float = SCHULER_OMEGA) -> ClosedForm:
     """Position meter + astro-inertial accelerometer (10.1)-(10.21), beta < Omega; boundaries
     Omega^2 sigma_1 = sigma_3, Omega^2 sigma_1 = (2 beta)^(1/2) C, sigma_3 = (2 beta)^(1/2) C."""
     require_positive(C2=C2, beta=beta, sigma2_1=sigma2_1, sigma2_3=sigma2_3, Omega=Omega)
@@ -147,7 +152,8 @@ def position_astro(C2: float, beta: float, sigma2_1: float, sigma2_3: float, Ome
     )
 
 
-def astro_velocity(C2: float, beta: float, sigma2_2: float, sigma2_3: float, Omega: float = SCHULER_OMEGA) -> ClosedForm:
+def astro_velocity(C2: float, beta: float, sigma2_2: float, sigma2_3: float,
+                   Omega: float = SCHULER_OMEGA) -> ClosedForm:
     """Astro-inertial accelerometer + velocity meter (10.47)-(10.60): Doppler damping of the INS.
     Regions 1-2: D = sigma_2 sigma_3/Omega^2 (10.52), |xi_1 xi_2| = Omega^2 (10.48); regions 3-5:
     the INS alone (8.55)-(8.73)."""
@@ -159,7 +165,8 @@ def astro_velocity(C2: float, beta: float, sigma2_2: float, sigma2_3: float, Ome
         return ClosedForm(
             name="astro-inertial + velocity, region 1", equations="(10.49)-(10.53)", D_s=s2 * s3 / Omega**2,
             T=s3 / (Omega**2 * s2), uses=("velocity", "astro"), invariant=True, values={"nu": v},
-            condition="Omega sigma_2 < sigma_3, sigma_2 < 2 (2 beta)^-1/2 C, Omega^2 sigma_2^2 < (2 beta)^1/2 C sigma_3",
+            condition="Omega sigma_2 < sigma_3, sigma_2 < 2 (2 beta)^-1/2 C, "
+                      "Omega^2 sigma_2^2 < (2 beta)^1/2 C sigma_3",
         )
     if s3 < Omega * s2 < c:
         v = s3 / (2.0 * Omega * s2)
@@ -237,34 +244,39 @@ def position_gyro(C2: float, beta: float, sigma2_1: float, B2_4: float, gamma: f
     low = Omega**3 * math.sqrt(gamma / 2.0) * s1
     high = 8.0 * (gamma / 2.0) ** 3.5 * s1
     both, name = ("astro", "position"), "position + gyro-inertial, region"
-    if B4 > high and s1 * B4 < beta * (gamma / 2.0) ** -0.5 * C2:
+    if high < B4 and s1 * B4 < beta * (gamma / 2.0) ** -0.5 * C2:
         rho = (2.0 * gamma) ** 0.125 * B4**0.25 * s1**-0.25
         return ClosedForm(
-            name=f"{name} 1", equations="(10.23)-(10.28)", D_s=2.613 * (2.0 * gamma) ** 0.125 * B4**0.25 * s1**1.75,
+            name=f"{name} 1", equations="(10.23)-(10.28)",
+            D_s=2.613 * (2.0 * gamma) ** 0.125 * B4**0.25 * s1**1.75,
             T=2.61 / rho, condition="B_4 > 8 (gamma/2)^7/2 sigma_1, sigma_1 B_4 < beta (gamma/2)^-1/2 C^2",
-            valid=valid, corrected="(10.25)-(10.28): roots 0.383/0.924, 2.613, 3.414, D 2.613 (2 gamma)^1/8 ...",
+            valid=valid, corrected="(10.25)-(10.28): roots 0.383/0.924, coefficients 2.613, 3.414, "
+                                   "D = 2.613 (2 gamma)^1/8 B_4^1/4 sigma_1^7/4",
             uses=both, invariant=True, values={"rho": rho},
         )
     if low < B4 < high and s1 * B2_4 < 0.5 * (2.0 * beta) ** 1.5 * gamma * C**3:
         rho = (gamma / 2.0) ** (-1.0 / 6.0) * B4 ** (1.0 / 3.0) * s1 ** (-1.0 / 3.0)
         return ClosedForm(
-            name=f"{name} 2", equations="(10.29)-(10.34)", D_s=2.0 * (gamma / 2.0) ** (-1.0 / 6.0) * B4 ** (1.0 / 3.0) * s1 ** (5.0 / 3.0),
+            name=f"{name} 2", equations="(10.29)-(10.34)",
+            D_s=2.0 * (gamma / 2.0) ** (-1.0 / 6.0) * B4 ** (1.0 / 3.0) * s1 ** (5.0 / 3.0),
             T=2.0 / rho, condition="Omega^3 (gamma/2)^1/2 sigma_1 < B_4 < 8 (gamma/2)^7/2 sigma_1, "
                                    "sigma_1 B_4^2 < (2 beta)^3/2 gamma C^3 / 2",
             valid=valid, corrected="(10.33): 2/3 -> 2", uses=both, invariant=True, values={"rho": rho},
         )
-    if B4 < low:
+    if low > B4:
         v = B4 / (2.0 * Omega**3 * math.sqrt(gamma / 2.0) * s1)
         if Omega**2 * s1 < math.sqrt(2.0 * beta) * C:
             return ClosedForm(
-                name=f"{name} 3", equations="(10.35)-(10.39)", D_s=4.0 / Omega**2 / math.sqrt(2.0 * gamma) * B4 * s1,
+                name=f"{name} 3", equations="(10.35)-(10.39)",
+                D_s=4.0 / Omega**2 / math.sqrt(2.0 * gamma) * B4 * s1,
                 T=2.0 * Omega**2 * math.sqrt(gamma / 2.0) * s1 / B4,
                 condition="B_4 < Omega^3 (gamma/2)^1/2 sigma_1, Omega^2 sigma_1 < (2 beta)^1/2 C",
                 valid=valid, uses=both, invariant=True, values={"nu": v},
             )
         D = 3.0 / Omega**2 / math.sqrt(2.0 * gamma) * B4 * s1 + math.sqrt(beta / gamma) * B4 * C / Omega**4
         return ClosedForm(
-            name=f"{name} 4", equations="(10.40)-(10.44)", D_s=D, T=Omega**2 * math.sqrt(gamma / 2.0) * s1 / B4,
+            name=f"{name} 4", equations="(10.40)-(10.44)", D_s=D,
+            T=Omega**2 * math.sqrt(gamma / 2.0) * s1 / B4,
             condition="B_4 < Omega^3 (gamma/2)^1/2 sigma_1, Omega^2 sigma_1 > (2 beta)^1/2 C",
             valid=valid, uses=both, invariant=False,
             values={"nu": v, "mu": B4 / (2.0 * Omega * C * math.sqrt(beta * gamma))},

@@ -17,7 +17,8 @@ def sampled_predictor(C2: float, beta: float, T: float, N: int = 1) -> ClosedFor
 
     kappa = [beta T (1 + d^2) - (1 - d^2)] / [2 beta T d - (1 - d^2)] <= -1, mu = kappa + sqrt(kappa^2 - 1),
     A0 = [1 - mu - d^N (d - mu)]/(1 - d) (corrected sign), A1 = [d^N (d - mu) - d (1 - mu)]/(1 - d),
-    D = (C^2/beta^2){2 beta T [N + (mu - d)(1 - d^N)/((1 - d)(1 - mu))] - (1 - d^N)[1 - mu d - d^N (d - mu)]/(1 - mu d)}.
+    D = (C^2/beta^2){2 beta T [N + (mu - d)(1 - d^N)/((1 - d)(1 - mu))]
+                     - (1 - d^N)[1 - mu d - d^N (d - mu)]/(1 - mu d)}.
     ``D_small`` is the corrected small-beta T form (C^2/beta^2)(beta T)^3 (2N^3/3 + N^2/sqrt 3) (11.16)."""
     require_positive(C2=C2, beta=beta, T=T)
     if not (isinstance(N, int) and N >= 1):
@@ -38,7 +39,8 @@ def sampled_predictor(C2: float, beta: float, T: float, N: int = 1) -> ClosedFor
     return ClosedForm(
         name=f"sampled predictor, {N} step(s) of {T:g} s", equations="(11.10)-(11.16)", D_s=D,
         condition="exact samples, steady state (many samples)",
-        corrected="(11.12): mu is the negative root; (11.14): A0 sign of d^N; (11.16): (beta T)^3 (2N^3/3 + N^2/sqrt 3)",
+        corrected="(11.12): mu is the negative root; (11.14): A0 sign of d^N; "
+                  "(11.16): (beta T)^3 (2N^3/3 + N^2/sqrt 3)",
         uses=("position",), invariant=False,
         values={"d": d, "kappa": kappa, "mu": mu, "A0": A0, "A1": A1, "D2": D2,
                 "D_small": C2 / beta**2 * bT**3 * (2.0 * N**3 / 3.0 + N * N / math.sqrt(3.0))},

@@ -25,7 +25,8 @@ def butterworth_coefficients(n: int) -> tuple[float, ...]:
         raise ValueError("n must be >= 1")
     poly = [1.0 + 0j]
     for k in range(1, n + 1):
-        p = complex(math.cos(math.pi * (2 * k + n - 1) / (2 * n)), math.sin(math.pi * (2 * k + n - 1) / (2 * n)))
+        angle = math.pi * (2 * k + n - 1) / (2 * n)
+        p = complex(math.cos(angle), math.sin(angle))
         poly = [a - p * b for a, b in zip([*poly, 0j], [0j, *poly], strict=True)]
     return tuple(c.real for c in poly[1:])
 
@@ -43,7 +44,8 @@ def integrator_chain(n: int, A2: float, sigma2: float) -> ClosedForm:
         name=f"{n}-fold integrator in white noise (Butterworth lemma)", equations="(3.104)-(3.106)",
         D_s=sigma2 * w0 / math.sin(math.pi / (2 * n)), T=1.0 / (w0 * math.sin(math.pi / (2 * n))),
         condition="the signal spectrum is A^2/omega^2n at the crossing (straightened, §3.5)",
-        corrected="(6.73), (7.18): 2/3 -> 2; (6.76), (7.19): 2.67 -> 2.613, 3.42 -> 3.414; (6.77), (7.21): 0.64 -> 2.613",
+        corrected="(6.73), (7.18): 2/3 -> 2; (6.76), (7.19): 2.67 -> 2.613, 3.42 -> 3.414; "
+                  "(6.77), (7.21): 0.64 -> 2.613",
         uses=("meter",), invariant=False, values={"omega0": w0, **gains},
     )
 
@@ -126,11 +128,13 @@ def velocity_meter(C2: float, beta: float, sigma2: float, B2: float = 0.0, var_c
         condition="sigma^2 << 2 C^2/beta (8.13): integration beats memory extrapolation",
         valid=sigma2 < 2.0 * C2 / beta, uses=("velocity",), invariant=True,
         values={"rho": rho, "k_v": rho - beta, "k_s": (rho - beta) / rho,
-                "slope": sigma2 * (rho**2 - beta**2) / rho**2, "D_v_approx": math.sqrt(2.0 * beta * C2 * sigma2) + B2},
+                "slope": sigma2 * (rho**2 - beta**2) / rho**2,
+                "D_v_approx": math.sqrt(2.0 * beta * C2 * sigma2) + B2},
     )
 
 
-def dead_reckoning(sigma2: float, t: float, B2: float = 0.0, gamma: float = 0.0, var_c0: float = 0.0) -> ClosedForm:
+def dead_reckoning(sigma2: float, t: float, B2: float = 0.0, gamma: float = 0.0,
+                   var_c0: float = 0.0) -> ClosedForm:
     """Plain integration of a velocity meter: D_s(t) = sigma^2 t + C0^2 + B^2 t^2 (8.23), or with an
     OU bias sigma^2 t + C0^2 + (2 B^2/gamma)[t - (1 - e^{-gamma t})/gamma] (8.25, sign corrected)."""
     require_positive(sigma2=sigma2)
@@ -160,7 +164,8 @@ def astro_inertial(C2: float, beta: float, sigma2: float, Omega: float = SCHULER
     elif beta < Omega:
         rho = Omega * (beta / 2.0) ** 0.25 * math.sqrt(C / s)
         D, T, case = 2.0 * (beta / 2.0) ** 0.25 * math.sqrt(C) * s**1.5 / Omega**3, 1.0 / rho, 4
-        cond, corr, vals = "beta < Omega, sigma^2 > 2 beta C^2", "(8.71): factor 3 -> 2; (8.70) acts on x/Omega^2", {"rho": rho}
+        cond, vals = "beta < Omega, sigma^2 > 2 beta C^2", {"rho": rho}
+        corr = "(8.71): factor 3 -> 2; (8.70) acts on x/Omega^2"
     elif sigma2 < N and beta * sigma2 < 2.0 * Omega**2 * C2:
         nu = math.sqrt(2.0 * beta) * s / (4.0 * Omega * C)
         D, T, case = 2.0 * C * s / (math.sqrt(2.0 * beta) * Omega**2), 1.0 / (nu * Omega), 2

@@ -12,8 +12,8 @@ import math
 from adaptnav.synthesis.closed_forms.result import ClosedForm, require_nonnegative, require_positive
 
 
-def position_initial_segment(sigma2: float, t: float, var_c0: float | None = None, var_v0: float | None = None,
-                             B2: float = 0.0) -> ClosedForm:
+def position_initial_segment(sigma2: float, t: float, var_c0: float | None = None,
+                             var_v0: float | None = None, B2: float = 0.0) -> ClosedForm:
     """Position meter on (0, t), case (a) B^2 < C0^2 (6.29)-(6.35) (corrected: C0 -> C0^2 in D_s):
     Delta = sigma^2 + C0^2 t + C1bar^2 t^3/3 + C0^2 C1bar^2 t^4/(12 sigma^2),
     D_s = (sigma^2/Delta)(C0^2 + C1bar^2 t^2 + C0^2 C1bar^2 t^3/(3 sigma^2)) + B^2,
@@ -41,7 +41,8 @@ def position_initial_segment(sigma2: float, t: float, var_c0: float | None = Non
         corrected="(6.31): C0 C1bar^2 -> C0^2 C1bar^2", uses=("position",), invariant=False,
         values={"Ws0": C0 * (sigma2 - V * t**3 / 6.0) / (sigma2 * delta),
                 "Ws1": V * t * (sigma2 + C0 * t / 2.0) / (sigma2 * delta),
-                "Wv0": -0.5 * C0 * V * t * t / (sigma2 * delta), "Wv1": V * (sigma2 + C0 * t) / (sigma2 * delta)},
+                "Wv0": -0.5 * C0 * V * t * t / (sigma2 * delta),
+                "Wv1": V * (sigma2 + C0 * t) / (sigma2 * delta)},
     )
 
 
@@ -53,7 +54,8 @@ def position_velocity_initial_segment(sigma2_1: float, sigma2_2: float, t: float
     * ``start_known=False`` (C0, C1 -> inf, case 1): (9.14), D = sigma_1^2 (12 sigma_1^2 + 4 t^2 X) /
       (t (12 sigma_1^2 + t^2 X)) + B_1^2 (9.15).
     * ``start_known=True`` (C0 = 0, C1 -> inf, case 2): (9.19), and corrected (9.20)
-      D = 12 sigma_1^2 t (sigma_1^2 + B_1^2 t) X / (t^2 X (4 sigma_1^2 + B_1^2 t) + 12 sigma_1^2 (sigma_1^2 + B_1^2 t));
+      D = 12 sigma_1^2 t (sigma_1^2 + B_1^2 t) X
+          / (t^2 X (4 sigma_1^2 + B_1^2 t) + 12 sigma_1^2 (sigma_1^2 + B_1^2 t));
       ``B2_1=inf`` gives (9.21) D = 12 sigma_1^2 t X / (t^2 X + 12 sigma_1^2)."""
     require_positive(sigma2_1=sigma2_1, sigma2_2=sigma2_2, t=t)
     require_nonnegative(B2_2=B2_2)
@@ -67,9 +69,10 @@ def position_velocity_initial_segment(sigma2_1: float, sigma2_2: float, t: float
         den = 12.0 * s1 + t * t * X
         return ClosedForm(
             name="position + velocity initial segment, unknown start", equations="(9.14)-(9.18)",
-            D_s=s1 * (12.0 * s1 + 4.0 * t * t * X) / (t * den) + B2_1, condition="t small against 1/rho, 1/beta",
-            uses=("position", "velocity"), invariant=True,
-            values={"mu1": (12.0 * s1 - 2.0 * t * t * X) / (t * den), "mu2": 6.0 * X / den, "mu3": 6.0 * s1 / den},
+            D_s=s1 * (12.0 * s1 + 4.0 * t * t * X) / (t * den) + B2_1,
+            condition="t small against 1/rho, 1/beta", uses=("position", "velocity"), invariant=True,
+            values={"mu1": (12.0 * s1 - 2.0 * t * t * X) / (t * den), "mu2": 6.0 * X / den,
+                    "mu3": 6.0 * s1 / den},
         )
     if math.isinf(B2_1):
         den = t * t * X + 12.0 * s1
