@@ -48,6 +48,9 @@ class EngineConfig(BaseModel):
     """Innovations beyond this many predicted sigmas are not applied (an outlier alarm); None: off."""
     params_interval: float = Field(default=10.0, gt=0.0)
     """Seconds of sample time between two ParamReports of a vehicle."""
+    max_gap: float = Field(default=1e6, gt=0.0)
+    """A vehicle silent for longer than this (s) restarts from its priors: nothing it knew still holds,
+    and one prediction over an absurd gap would only lose precision."""
 
     @classmethod
     def from_toml(cls, path: str | Path) -> EngineConfig:

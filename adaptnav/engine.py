@@ -94,7 +94,8 @@ class Engine:
             track = v.tracks.get(command.sensor)
             if track is None:  # announced before its first sample: it joins in the commanded state
                 v.announced[command.sensor] = on
-                return [Event(vehicle, t, "structure", command.sensor, f"{command.type} announced before its first sample")]
+                detail = f"{command.type} announced before its first sample"
+                return [Event(vehicle, t, "structure", command.sensor, detail)]
             if track.commanded_on == on:
                 return []
             track.commanded_on = on
@@ -108,14 +109,19 @@ class Engine:
         v = self._vehicle(vehicle)
         track = v.tracks.get(sensor)
         stamp = t if t is not None else self._last_time(vehicle)
-        if track is None:
-            return [Event(vehicle, stamp, "sensor_joined" if alive else "sensor_left", sensor, "liveliness")]
+        if track is None:  # seen before its first sample: remembered for when it joins
+            if v.announced_alive.get(sensor) == alive:
+                return []
+            v.announced_alive[sensor] = alive
+            return [Event(vehicle, stamp, "sensor_joined" if alive else "sensor_left", sensor,
+                          "liveliness, before its first sample")]
         if track.alive == alive:
             return []
         track.alive = alive
         v.structure_changed()
         kind = "sensor_joined" if alive else "sensor_left"
-        return [Event(vehicle, stamp, kind, sensor, "liveliness; filter uses " + (", ".join(v.sensors_in_use()) or "nothing"))]
+        uses = ", ".join(v.sensors_in_use()) or "nothing"
+        return [Event(vehicle, stamp, kind, sensor, f"liveliness; filter uses {uses}")]
 
     def set_params(self, vehicle: str, motion: MotionParams | None = None,
                    sensors: dict[str, SensorParams] | None = None, t: float | None = None) -> list[Output]:

@@ -28,6 +28,8 @@ class VehicleEstimator:
         self.tracks: dict[str, SensorTrack] = {}
         self.announced: dict[str, bool] = {}
         """sensor_on/sensor_off commands for sensors that have not sent a sample yet."""
+        self.announced_alive: dict[str, bool] = {}
+        """Liveliness of sensors that have not sent a sample yet."""
         self.filter: ContinuousDiscreteKF | None = None
         self.seq = 0
         self.last_estimate: Estimate | None = None
@@ -59,12 +61,14 @@ class VehicleEstimator:
         wins over the sample's)."""
         params = self.config.sensor_for(self.name, sensor, kind)
         kind = params.kind
-        self.tracks[sensor] = SensorTrack(sensor, params, commanded_on=self.announced.pop(sensor, True))
+        alive = self.announced_alive.pop(sensor, None)
+        self.tracks[sensor] = SensorTrack(sensor, params, commanded_on=self.announced.pop(sensor, True), alive=alive)
         self._rebuild()
-        return [
-            Event(self.name, t, "sensor_joined", sensor, f"{kind} sensor, sigma2={params.sigma2:g}"),
-            Event(self.name, t, "structure", sensor, "filter uses " + ", ".join(self.sensors_in_use())),
-        ]
+        events: list[Output] = []
+        if alive is None:  # a liveliness token already announced it
+            events.append(Event(self.name, t, "sensor_joined", sensor, f"{kind} sensor, sigma2={params.sigma2:g}"))
+        events.append(Event(self.name, t, "structure", sensor, "filter uses " + (", ".join(self._in_use) or "nothing")))
+        return events
 
     def set_params(self, motion: MotionParams | None = None, sensors: dict[str, SensorParams] | None = None,
                    t: float | None = None, reason: str = "new parameters") -> list[Output]:
@@ -98,6 +102,9 @@ class VehicleEstimator:
         events: list[Output] = []
         f = self.filter
         assert f is not None
+        if f.t is not None and t - f.t > self.config.max_gap:
+            events.append(self.restart(t, f"a gap of {t - f.t:.3g} s in the data"))
+            f = self.filter
         f.predict(t)
         if track.in_use:
             m = f.model.measurements[sensor]
@@ -118,6 +125,14 @@ class VehicleEstimator:
         if self._next_params_t is None or sample.t >= self._next_params_t:
             outputs.append(self.param_report(sample.t))
         return outputs
+
+    def restart(self, t: float, why: str) -> Event:
+        """Start the filter again from the priors (the sensors and their bookkeeping stay)."""
+        assert self.filter is not None
+        self.filter = ContinuousDiscreteKF(self.filter.model, signals=self.filter.signals)
+        for track in self.tracks.values():
+            track.last_t = None
+        return Event(self.name, t, "structure", None, f"{why}: estimator restarted from its priors")
 
     def process_unusable(self, sensor: str, sample: SensorSample, why: str) -> list[Output]:
         """A well-formed sample the filter must not use: predict only, estimate, and an alarm the

@@ -42,7 +42,8 @@ def test_predicted_variance_matches_the_monte_carlo_error_variance(name):
     for k in ratios:
         for what, r in (("position", ratios[k]), ("velocity", ratios_v[k])):
             lo, hi = _band(len(r))
-            assert lo < np.mean(r) < hi, f"{name} {what} at t={times[k]:.0f}: NEES {np.mean(r):.3f} not in [{lo:.3f}, {hi:.3f}]"
+            nees = np.mean(r)
+            assert lo < nees < hi, f"{name} {what} at t={times[k]:.0f}: NEES {nees:.3f} not in [{lo:.3f}, {hi:.3f}]"
 
 
 def test_two_sigma_band_holds_about_95_percent_of_the_errors():

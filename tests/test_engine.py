@@ -161,3 +161,21 @@ def test_snapshot_is_plain_data():
     e = Engine()
     e.feed("v1", "p", SensorSample(0.0, "position", (1.0,)))
     json.dumps(e.snapshot())
+
+
+def test_liveliness_before_the_first_sample_is_not_reported_twice():
+    e = Engine()
+    (ev,) = e.sensor_alive("v1", "p", True, 0.0)
+    assert ev.type == "sensor_joined"
+    out = e.feed("v1", "p", SensorSample(1.0, "position", (0.0,)))
+    assert not _events(out, "sensor_joined") and _events(out, "structure")
+
+
+def test_an_absurd_time_jump_restarts_the_vehicle_instead_of_publishing_nonsense():
+    e = Engine(EngineConfig(sensors={"p": SensorParams(kind="position", sigma2=100.0)}))
+    for k in range(10):
+        e.feed("v1", "p", SensorSample(float(k) - 5.0, "position", (1.0,)))
+    out = e.feed("v1", "p", SensorSample(1e30, "position", (1.0,)))
+    (est,) = _estimates(out)
+    assert any("restarted" in ev.detail for ev in _events(out, "structure"))
+    assert est.mode == "initializing" and est.var_position[0] > 1e6  # the sample after the gap is not used

@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.linalg import solve_discrete_lyapunov
 
 from adaptnav.filters.discretize import van_loan
 from adaptnav.filters.kalman import ContinuousDiscreteKF
@@ -28,7 +29,7 @@ def run(model: StateSpaceModel, dt: float, duration: float, sensors: list[str],
         sample_variance: dict[str, float] | None = None) -> ContinuousDiscreteKF:
     """Synchronous samples of ``sensors`` every dt from t = dt (values 0: only P matters)."""
     kf = ContinuousDiscreteKF(model, t=0.0)
-    for k in range(1, int(round(duration / dt)) + 1):
+    for k in range(1, round(duration / dt) + 1):
         kf.predict(k * dt)
         for name in sensors:
             m = model.measurements[name]
@@ -79,18 +80,23 @@ def test_printed_velocity_variance_is_sqrt2_too_large_in_the_flattened_model() -
 
 
 def test_complementary_filter_variance_is_sigma1_sigma2() -> None:
-    """(9.34)-(9.39) region 1: D = sigma1 sigma2 = 1000 m^2 at sigma2 = 1, T = sigma1/sigma2 = 1000 s."""
-    dt = 1.0
-    sensors = {"p": SensorParams(kind="position", sigma2=SIGMA2), "v": SensorParams(kind="velocity", sigma2=1.0)}
+    """(9.34)-(9.39) region 1: D = sigma1 sigma2 = 3000 m^2 at sigma2 = 3 m s^-1/2, T = sigma1/sigma2.
+
+    The sampled filter sits 0.12% below at dt = 0.5 s (the DARE of the same discretisation, matched
+    exactly), and the gap closes as dt -> 0."""
+    dt = 0.5
+    sensors = {"p": SensorParams(kind="position", sigma2=SIGMA2),
+               "v": SensorParams(kind="velocity", sigma2=9.0)}
     m = assemble(MotionParams(**AIRCRAFT, var_c1=0.0), sensors)
-    kf = run(m, dt, 12000.0, ["p", "v"])
+    kf = run(m, dt, 4000.0, ["p", "v"])
     Ds = kf.output(m.position)[1]
-    assert Ds == pytest.approx(discrete_steady_state(m, dt).D_s(0), rel=1e-8)
-    book = cf.position_velocity(sigma2_1=SIGMA2, sigma2_2=1.0, **AIRCRAFT)
-    assert book.D_s == 1000.0 and book.invariant and book.T == 1000.0
-    # a posteriori: half a step of the fast velocity pole (0.447/s) below the continuous value
+    assert Ds == pytest.approx(discrete_steady_state(m, dt).D_s(0), rel=1e-9)
+    book = cf.position_velocity(sigma2_1=SIGMA2, sigma2_2=9.0, **AIRCRAFT)
+    assert book.D_s == pytest.approx(3000.0, rel=1e-12) and book.invariant
+    assert abs(book.T * 3.0 / 1000.0 - 1.0) < 1e-12
     assert Ds == pytest.approx(book.D_s, rel=2e-3)
-    assert Ds < book.D_s
+    gaps = [abs(discrete_steady_state(m, h).D_s(0) / book.D_s - 1.0) for h in (0.5, 0.05, 0.005)]
+    assert gaps[2] < gaps[1] < gaps[0] and gaps[2] < 5e-4
 
 
 @pytest.mark.parametrize("t", [10.0, 300.0, 2000.0])
@@ -117,7 +123,8 @@ def test_memory_mode_from_exact_initial_position_and_velocity(C1: float, t: floa
     m = assemble(motion, {})
     kf = ContinuousDiscreteKF(m, t=0.0)
     kf.update(m.velocity, 0.0, 0.0)  # v(0) known exactly
-    kf.predict(t)
+    for k in range(1, 101):  # in 100 steps: one Van Loan step of beta t = 10 is good to ~5e-8 only
+        kf.predict(t * k / 100)
     form = cf.memory_known_initial(100.0, 1e-3, t, C1 * C1)
     assert kf.output(m.position)[1] == pytest.approx(form.D_s, rel=1e-9)
     assert kf.output(m.velocity)[1] == pytest.approx(form.D_v, rel=1e-9)
@@ -129,7 +136,8 @@ def test_memory_mode_a_priori_only() -> None:
     m = assemble(MotionParams(**AIRCRAFT, var_c0=0.0, var_c1=25.0), {})
     for t, rms in ((100.0, 1103.4), (10000.0, 65574.5)):
         kf = ContinuousDiscreteKF(m, t=0.0)
-        kf.predict(t)
+        for k in range(1, 101):
+            kf.predict(t * k / 100)
         form = cf.memory_a_priori(100.0, 1e-3, t, var_c1=25.0)
         assert kf.output(m.position)[1] == pytest.approx(form.D_s, rel=1e-9)
         assert math.sqrt(form.D_s) == pytest.approx(rms, abs=0.06)
@@ -143,7 +151,8 @@ def test_unbiased_line_fit_with_exact_diffuse_priors(N: int) -> None:
     12 sigma2/(dt^3 N (N^2 - 1)), tending to 4 sigma^2/t and 12 sigma^2/t^3."""
     dt = 0.1
     t = N * dt
-    m = assemble(MotionParams(C2=0.0, var_c0=None, var_c1=None), {"p": SensorParams(kind="position", sigma2=SIGMA2)})
+    m = assemble(MotionParams(C2=0.0, var_c0=None, var_c1=None),
+                 {"p": SensorParams(kind="position", sigma2=SIGMA2)})
     kf = run(m, dt, t, ["p"])
     r = SIGMA2 / dt
     Ds, Dv = kf.output(m.position)[1], kf.output(m.velocity)[1]
@@ -168,7 +177,8 @@ def test_position_velocity_initial_segment_9_15() -> None:
     assert kf.output(m.position)[1] == pytest.approx(form.D_s, rel=2.0 * dt / t)
 
 
-@pytest.mark.parametrize(("T", "N", "expected"), [(10.0, 1, 123.165), (10.0, 2, 751.129), (1000.0, 5, 7.4528e8)])
+@pytest.mark.parametrize(("T", "N", "expected"),
+                         [(10.0, 1, 123.165), (10.0, 2, 751.129), (1000.0, 5, 7.4528e8)])
 def test_sampled_predictor_11_15(T: float, N: int, expected: float) -> None:
     """(11.10)-(11.15 corrected): exact samples every T, prediction N steps ahead; the running KF,
     the DARE and the corrected closed form agree."""
@@ -198,29 +208,53 @@ def test_butterworth_lemma_values(n: int) -> None:
     form = cf.integrator_chain(n, 1.0, 1.0)
     assert form.D_s == pytest.approx((math.sqrt(2.0), 2.0)[n - 2], rel=1e-12)
     k1 = form.values["k1"]
-    assert kf.output(m.position)[1] == pytest.approx(form.D_s * (1.0 - k1 * dt / 2.0), rel=3e-3 * k1 * dt + 1e-4)
+    # a posteriori, half a step of information below the continuous value, to first order
+    assert kf.output(m.position)[1] == pytest.approx(form.D_s * (1.0 - k1 * dt / 2.0), rel=1e-4)
 
 
-@pytest.mark.parametrize(("sigma2_3", "region", "kf_value", "T", "duration"), [
-    (1e-6, 2, 770.0, 2481.0, 30000.0),
-    (4e-4, 1, 6081.0, 316.0, 6000.0),
-])
-def test_position_astro_inertial_regions_10_1(sigma2_3: float, region: int, kf_value: float, T: float,
+@pytest.mark.parametrize(("C2", "sigma2_3", "region", "duration"),
+                         [(1.0, 1e-6, 2, 30000.0), (100.0, 4e-4, 1, 6000.0)])
+def test_position_astro_inertial_regions_10_1(C2: float, sigma2_3: float, region: int,
                                               duration: float) -> None:
-    """(10.1): region 2 D = sigma1 sigma3/Omega (corrected; 806 against the optimum 770 m^2) and
-    region 1 D = sigma1^(3/2) (2 sigma3)^(1/2) (6325 against 6081 m^2)."""
+    """(10.1): region 2 D = sigma1 sigma3/Omega (corrected from /Omega^2), region 1
+    D = sigma1^(3/2) (2 sigma3)^(1/2); the book's values are within 5% of the optimum.
+
+    Sampled every dt, the KF is within k1 dt of the continuous optimum (k1 its position gain). The
+    averaged accelerometer sample also loses the path of the white motion acceleration inside the
+    interval, a q dt^2 term that is +5% at C = 10 in region 2 (T = 2500 s): that case runs at C = 1,
+    where it is 100 times smaller (the region-2 D does not depend on C)."""
     dt = 2.0
-    sensors = {"p": SensorParams(kind="position", sigma2=SIGMA2), "a": SensorParams(kind="acceleration", sigma2=sigma2_3)}
-    m = assemble(MotionParams(**AIRCRAFT, var_c1=0.0), sensors)
+    motion = MotionParams(C2=C2, beta=1e-3)
+    sensors = {"p": SensorParams(kind="position", sigma2=SIGMA2),
+               "a": SensorParams(kind="acceleration", sigma2=sigma2_3)}
+    m = assemble(motion.replace(var_c1=0.0), sensors)
     kf = run(m, dt, duration, ["p", "a"])
     Ds = kf.output(m.position)[1]
-    optimum = design(MotionParams(**AIRCRAFT), sensors).D_s
-    assert optimum == pytest.approx(kf_value, rel=1e-3)
-    assert Ds == pytest.approx(optimum, rel=5e-3)
-    form = cf.position_astro(sigma2_1=SIGMA2, sigma2_3=sigma2_3, **AIRCRAFT)
-    assert form.name.endswith(f"region {region}") and form.invariant
-    assert form.T == pytest.approx(T, rel=1e-3)
-    assert 1.0 < form.D_s / Ds < 1.06
+    optimum = design(motion, sensors)
+    k1 = optimum.gains["p"][optimum.states.index("s")]
+    assert Ds == pytest.approx(optimum.D_s, rel=k1 * dt)
+    form = cf.position_astro(C2, 1e-3, SIGMA2, sigma2_3)
+    assert form.name.endswith(f"region {region}") and form.invariant and form.valid
+    assert 1.0 < form.D_s / optimum.D_s < 1.05
+    if C2 == 100.0:
+        assert optimum.D_s == pytest.approx(6081.0, rel=1e-4)  # theory oracle: KF 6081 vs 6325
+        assert form.D_s == pytest.approx(6325.0, rel=1e-4)
+
+
+def _sampled_true_error(model: StateSpaceModel, dt: float, f: float) -> float:
+    """Steady position variance, just after a sample, of the sampled filter designed for sigma2 * f
+    (its DARE gain) against data with sigma2: a discrete Lyapunov equation."""
+    h = model.measurements["p"].h
+    r = model.measurements["p"].sigma2 / dt
+    design_ss = discrete_steady_state(model, dt, sample_variance={"p": f * r})
+    Phi, Qd = van_loan(model.F, model.Qc, dt)
+    keep = [model.states.index(s) for s in design_ss.system.states]
+    Phi, Qd, h = Phi[np.ix_(keep, keep)], Qd[np.ix_(keep, keep)], h[keep]
+    K = design_ss.K[:, 0]
+    A = np.eye(len(keep)) - np.outer(K, h)
+    prior = solve_discrete_lyapunov(Phi @ A, Qd + r * np.outer(Phi @ K, Phi @ K))
+    post = A @ prior @ A.T + r * np.outer(K, K)
+    return float(h @ post @ h)
 
 
 def _true_error_of_mistuned_kf(model: StateSpaceModel, dt: float, duration: float, f: float) -> float:
@@ -233,7 +267,7 @@ def _true_error_of_mistuned_kf(model: StateSpaceModel, dt: float, duration: floa
     kf = ContinuousDiscreteKF(model, t=0.0)
     P = None
     I = np.eye(model.n)
-    for k in range(1, int(round(duration / dt)) + 1):
+    for k in range(1, round(duration / dt) + 1):
         kf.predict(k * dt)
         if P is not None:
             P = Phi @ P @ Phi.T + Qd
@@ -256,10 +290,16 @@ def test_criticality_band_edges_are_40_percent_rms(edge: int) -> None:
     assert cf.kappa_squared(f_sigma2=f) == pytest.approx(kappa2, rel=1e-12)
     assert cf.mistuning_ratio(kappa2) == pytest.approx(1.96, rel=1e-9)
     dt, beta = 0.5, 1e-6
-    model = assemble(MotionParams(C2=0.2 / (2.0 * beta), beta=beta, var_c1=0.0),
+    C2 = 0.2 / (2.0 * beta)
+    model = assemble(MotionParams(C2=C2, beta=beta, var_c1=0.0),
                      {"p": SensorParams(kind="position", sigma2=SIGMA2)})
     D_opt = _true_error_of_mistuned_kf(model, dt, 4000.0, 1.0)
     D = _true_error_of_mistuned_kf(model, dt, 4000.0, f)
-    assert D / D_opt == pytest.approx(1.96, rel=5e-3)
-    fixed = cf.fixed_tuned_variance(model_C2 := 0.2 / (2.0 * beta), beta, SIGMA2, f * SIGMA2)
-    assert fixed.D_s / cf.position_meter(model_C2, beta, SIGMA2).D_s == pytest.approx(1.96, rel=1e-9)
+    assert D_opt == pytest.approx(_sampled_true_error(model, dt, 1.0), rel=1e-9)
+    assert abs(D / _sampled_true_error(model, dt, f) - 1.0) < 1e-9
+    # the sampled ratio tends to the book's as dt -> 0 (within 0.6% at dt = 0.5 s, k1 dt < 0.04)
+    assert D / D_opt == pytest.approx(1.96, rel=1e-2)
+    fine = _sampled_true_error(model, 0.005, f) / _sampled_true_error(model, 0.005, 1.0)
+    assert fine == pytest.approx(1.96, rel=1e-3)
+    fixed = cf.fixed_tuned_variance(C2, beta, SIGMA2, f * SIGMA2)  # (12.21 corrected)
+    assert fixed.D_s / cf.position_meter(C2, beta, SIGMA2).D_s == pytest.approx(1.96, rel=1e-9)

@@ -40,9 +40,11 @@ def test_demo_estimates_every_sample_and_writes_the_recording(
     assert f"sent {n_samples} samples" in out
     assert f"received {n_samples} estimates" in out
     assert "2 sensor_left" in out  # the publisher leaving at the end drops both tokens
+    assert "accuracy over the second half of the run (t >= 30 s)" in out
     for axis in ("along", "cross"):
         line = next(line for line in out.splitlines() if f"aircraft/{axis}:" in line)
-        assert "RMS position error" in line and "calibration mean(err²/var)" in line
+        assert "RMS position error" in line and "predicted RMS sigma" in line
+        assert "calibration mean(err²/var)" in line
 
     df = (
         RrdReader(args.rrd)
@@ -65,6 +67,8 @@ def test_demo_refuses_bad_arguments(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert run_demo(_args(tmp_path, listen="tcp/0.0.0.0:7447")) == 2
     assert "not a loopback" in capsys.readouterr().err
     assert run_demo(_args(tmp_path, speed=-1.0)) == 2
+    assert run_demo(_args(tmp_path, duration=30.0, rrd=str(tmp_path / "missing" / "demo.rrd"))) == 2
+    assert "Failed to create file" in capsys.readouterr().err
     assert not (tmp_path / "demo.rrd").exists()
 
 
@@ -94,13 +98,16 @@ def test_position_accuracy_against_hand_computed_values() -> None:
         _estimate(2.0, (20.0 + 6.0, 5.0), (4.0, 0.0)),  # error 6 = 3 sigma; zero variance on axis 1
         _estimate(9.0, (0.0, 0.0), (1.0, 1.0)),  # after the truth ends: left out
     ]
-    along, cross = position_accuracy(estimates, truth, "v1", ("along", "cross"))
-    assert (along.n, cross.n) == (3, 3)
-    assert along.rms_error == pytest.approx(np.sqrt((9 + 16 + 36) / 3))
-    assert along.mean_sigma == pytest.approx((3 + 2 + 2) / 3)
-    assert along.calibration == pytest.approx((1 + 4 + 9) / 3)
-    assert along.inside_2sigma == pytest.approx(2 / 3)
-    assert cross.rms_error == pytest.approx(np.sqrt(1 / 3))
-    assert cross.calibration == pytest.approx((0 + 1) / 2)  # the zero-variance estimate is left out
+    result = position_accuracy(estimates, truth, "v1", ("along", "cross"))
+    along, cross = result["along"], result["cross"]
+    assert (along.n, cross.n) == (3, 2)  # the zero-variance estimate is left out
+    assert along.rmse == pytest.approx(np.sqrt((9 + 16 + 36) / 3))
+    assert along.predicted_rms == pytest.approx(np.sqrt((9 + 4 + 4) / 3))
+    assert along.nees == pytest.approx((1 + 4 + 9) / 3)
+    assert along.inside_2sigma == pytest.approx(1 / 3)  # |err| < 2 sigma strictly: only the first
+    assert cross.rmse == pytest.approx(np.sqrt(1 / 2))
+    assert cross.nees == pytest.approx((0 + 1) / 2)
     assert cross.inside_2sigma == pytest.approx(1.0)
-    assert position_accuracy(estimates, truth, "other", ("along",)) == []
+    assert position_accuracy(estimates, truth, "other", ("along",)) == {}
+    late = position_accuracy(estimates, truth, "v1", ("along", "cross"), since=1.0)["along"]
+    assert late.n == 2 and late.nees == pytest.approx((4 + 9) / 2)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -137,11 +136,25 @@ def test_batch_size_changes_nothing_but_the_chunking(tmp_path: Path) -> None:
     assert RrdReader(small).store().summary().count("/v1/cross/position/estimate rows=") > 10
 
 
+def test_a_time_beyond_nanosecond_range_is_skipped_not_fatal(tmp_path: Path) -> None:
+    path = tmp_path / "odd.rrd"
+    logger = RerunLogger("odd").save(path)
+    for t in (-5.0, 1e30, 7.0):
+        logger.log_estimate(Estimate("v1", t, 0, (1.0,), (0.0,), (4.0,), (1.0,), ("p",), "normal"))
+        logger.log_event(Event("v1", t, "alarm", "p", "odd time"))
+    logger.close()
+    assert logger.skipped == 2
+    df = _frame(path, "/v1/**")
+    assert len(_rows(df, "/v1/axis0/position/estimate:Scalars:scalars")) == 2
+    times = df["sensor_time"].to_numpy().astype("datetime64[ns]").astype(np.int64)
+    assert sorted(set(times.tolist())) == [-5_000_000_000, 7_000_000_000]
+
+
 def test_band_of_zero_and_negative_variance() -> None:
-    assert band(3.0, 4.0) == (-1.0, 3.0, 7.0)
-    assert band(3.0, 0.0) == (3.0, 3.0, 3.0)
-    assert band(3.0, -1e-18) == (3.0, 3.0, 3.0)  # never the square root of a negative number
-    assert not any(math.isnan(x) for x in band(1.0, -1.0))
+    np.testing.assert_array_equal(band(3.0, 4.0), [-1.0, 3.0, 7.0])
+    np.testing.assert_array_equal(band(3.0, 0.0), [3.0, 3.0, 3.0])
+    np.testing.assert_array_equal(band(3.0, -1e-18), [3.0, 3.0, 3.0])  # round-off below zero: no NaN
+    np.testing.assert_array_equal(band([1.0, 2.0], [1.0, 9.0]), [[-1.0, 1.0, 3.0], [-4.0, 2.0, 8.0]])
 
 
 def test_blueprint_lays_out_every_vehicle_and_axis(tmp_path: Path) -> None:

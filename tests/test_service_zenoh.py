@@ -23,7 +23,13 @@ from adaptnav.engine import Engine
 from adaptnav.io.daemon import Daemon
 from adaptnav.io.mcap_io import RecordingWriter, read_recording, seconds_to_ns
 from adaptnav.io.sensor_publisher import SimPublisher
-from adaptnav.io.zenoh_config import check_loopback_endpoint, client_config, open_session, router_config
+from adaptnav.io.zenoh_config import (
+    check_loopback_endpoint,
+    client_config,
+    open_session,
+    peer_config,
+    router_config,
+)
 from adaptnav.types import Command, SensorSample, Truth
 
 REPO = Path(__file__).resolve().parents[1]
@@ -66,6 +72,7 @@ class Listener:
 
     def __init__(self, endpoint: str, prefix: str = "adaptnav") -> None:
         self.session = open_session(client_config(endpoint))
+        self.prefix = prefix
         self.received: dict[str, list[tuple[str, dict[str, Any]]]] = {
             "estimate": [],
             "event": [],
@@ -76,8 +83,7 @@ class Listener:
             self.session.declare_subscriber(f"{prefix}/*/{kind}", self._collector(kind))
             for kind in self.received
         ]
-        # A round trip through the daemon's queryable: afterwards the router has our subscriptions.
-        list(self.session.get(f"{prefix}/*/state", timeout=2.0))
+        self.sync()  # afterwards the router has our subscriptions
 
     def _collector(self, kind: str) -> Callable[[zenoh.Sample], None]:
         def collect(sample: zenoh.Sample) -> None:
@@ -105,6 +111,10 @@ class Listener:
             for e in self.messages("event")
             if e["type"] == type_ and (sensor is None or e["sensor"] == sensor)
         ]
+
+    def sync(self) -> None:
+        """A round trip through the daemon's worker: what it published before has arrived."""
+        list(self.session.get(f"{self.prefix}/*/state", timeout=2.0))
 
     def close(self) -> None:
         self.session.close()
@@ -301,6 +311,43 @@ def test_recording_holds_inputs_and_outputs(endpoint: str, tmp_path: Path) -> No
     ]
 
 
+def test_extreme_times_never_put_nan_on_the_wire_nor_stop_the_worker(endpoint: str, tmp_path: Path) -> None:
+    path = tmp_path / "extreme.mcap"
+    extreme = [-5.0, 1e30]  # a time before the epoch, then an absurd jump
+    with RecordingWriter(path) as recorder, Daemon(Engine(), endpoint, recorder=recorder) as daemon:
+        with Listener(endpoint) as tool, SimPublisher(endpoint) as publisher:
+            for t in extreme:
+                publisher.session.put(
+                    "adaptnav/odd/sensor/p", f'{{"t": {t}, "kind": "position", "value": 1.0}}'
+                )
+            publisher.publish(sim_messages(5, axes=1))
+            tool.wait_for(lambda: len(tool.messages("estimate", "v1")) == 10)
+            tool.sync()
+            odd = (
+                tool.messages("estimate", "odd")
+                + tool.messages("event", "odd")
+                + tool.messages("params", "odd")
+            )
+        assert daemon.stats.inputs == 12
+    assert odd and all(math.isfinite(x) for m in odd for x in _numbers(m))
+    recorded = [m for m in read_recording(path) if m.topic == "adaptnav/odd/sensor/p"]
+    assert len(recorded) == 2
+    assert recorded[0].publish_time_ns == recorded[0].log_time_ns  # no unsigned time for t < 0: receive time
+
+
+def _numbers(message: object) -> Iterator[float]:
+    if isinstance(message, bool | str) or message is None:
+        return
+    if isinstance(message, int | float):
+        yield float(message)
+    elif isinstance(message, dict):
+        for value in message.values():
+            yield from _numbers(value)
+    elif isinstance(message, list):
+        for value in message:
+            yield from _numbers(value)
+
+
 def test_configs_are_loopback_only() -> None:
     config = router_config("tcp/127.0.0.1:7447")
     assert json.loads(config.get_json("listen/endpoints")) == ["tcp/127.0.0.1:7447"]
@@ -308,6 +355,9 @@ def test_configs_are_loopback_only() -> None:
     assert json.loads(config.get_json("scouting/gossip/enabled")) is False
     assert json.loads(config.get_json("transport/link/tx/lease")) == 1000
     assert json.loads(client_config("tcp/[::1]:7447").get_json("listen/endpoints")) == []
+    peer = peer_config(listen=("tcp/127.0.0.1:0",), connect=("tcp/127.0.0.1:7447",))
+    assert json.loads(peer.get_json("mode")) == "peer"
+    assert json.loads(peer.get_json("connect/endpoints")) == ["tcp/127.0.0.1:7447"]
     for endpoint in (
         "tcp/0.0.0.0:7447",
         "tcp/[::]:7447",

@@ -36,7 +36,7 @@ class Track:
         """The part of the track from time ``t0`` on."""
         k = self.t >= t0
         return Track(self.t[k], self.position[k], self.velocity[k], self.var_position[k], self.var_velocity[k],
-                     self.true_position[k], self.true_velocity[k], [m for m, keep in zip(self.modes, k) if keep])
+                     self.true_position[k], self.true_velocity[k], [m for m, keep in zip(self.modes, k, strict=True) if keep])
 
 
 Feed = Callable[[str, str, SensorSample], list[Output]]

@@ -16,6 +16,7 @@ Each loop runs ``repeat`` times interleaved; the best time of each counts (the m
 
 from __future__ import annotations
 
+import itertools
 import tempfile
 import time
 from dataclasses import dataclass
@@ -68,7 +69,7 @@ def _filterpy_loop(samples, config):
     H = {name: model.measurements[name].h.reshape(1, -1) for name in sensors}
     R = {name: np.array([[params[name].sigma2 / (params[name].period or 0.1)]]) for name in sensors}
     mats = {}
-    for dt in {round(b[2].t - a[2].t, 9) for a, b in zip(samples, samples[1:], strict=False)}:
+    for dt in {round(b[2].t - a[2].t, 9) for a, b in itertools.pairwise(samples)}:
         Phi, _, Qd = steps.step(dt)
         mats[dt] = (Phi, Qd)
     z = np.zeros(1)

@@ -102,6 +102,7 @@ class Daemon:
     ) -> None:
         self.engine = engine
         self.listen = check_loopback_endpoint(listen)
+        messages.topic(prefix, "v", "state")  # ValueError on a bad prefix
         self.prefix = prefix
         self.rerun = rerun
         self.recorder = recorder
@@ -126,16 +127,20 @@ class Daemon:
         """Open the router session, start the worker, then declare subscribers and the queryable."""
         if self._session is not None:
             raise RuntimeError("daemon already started")
-        self._session = open_session(router_config(self.listen))
+        self._session = session = open_session(router_config(self.listen))
         self._worker = threading.Thread(target=self._run_worker, name="adaptnav-worker", daemon=True)
         self._worker.start()
-        session, prefix = self._session, self.prefix
-        self._declared = [
-            session.declare_subscriber(f"{prefix}/*/sensor/*", self._on_input),
-            session.declare_subscriber(f"{prefix}/*/command", self._on_input),
-            session.liveliness().declare_subscriber(f"{prefix}/*/alive/*", self._on_liveliness, history=True),
-            session.declare_queryable(f"{prefix}/*/state", self._queue.put),
-        ]
+        prefix, liveliness = self.prefix, session.liveliness()
+        try:
+            self._declared = [
+                session.declare_subscriber(f"{prefix}/*/sensor/*", self._on_input),
+                session.declare_subscriber(f"{prefix}/*/command", self._on_input),
+                liveliness.declare_subscriber(f"{prefix}/*/alive/*", self._on_liveliness, history=True),
+                session.declare_queryable(f"{prefix}/*/state", self._queue.put),
+            ]
+        except BaseException:
+            self.stop()
+            raise
 
     def stop(self) -> None:
         """Stop taking input, let the worker finish what is queued, flush the logger, close Zenoh."""
@@ -297,8 +302,9 @@ def run_serve(args: Namespace) -> int:
     """``adaptnav serve``: run the daemon until SIGINT or SIGTERM; exit code 0 after a clean stop."""
     try:
         listen = check_loopback_endpoint(args.listen)
+        messages.topic(args.prefix, "v", "state")  # ValueError on a bad prefix
         config = EngineConfig.from_toml(args.config) if args.config else None
-    except (OSError, ValueError) as exc:
+    except ValueError as exc:
         print(f"adaptnav serve: {exc}", file=sys.stderr)
         return 2
     stop = threading.Event()
@@ -311,15 +317,12 @@ def run_serve(args: Namespace) -> int:
     engine = Engine(config)
     axes = {vehicle: v.axes for vehicle, v in engine.config.vehicles.items() if v.axes}
     with ExitStack() as stack:
-        rerun = None
-        if args.rrd or args.rerun_url:
-            rerun = RerunLogger(recording_id=f"adaptnavd-{time.strftime('%Y%m%dT%H%M%S')}", axes=axes)
-            stack.callback(rerun.close)
-            if args.rrd:
-                rerun.save(args.rrd)
-            if args.rerun_url:
-                rerun.connect_grpc(args.rerun_url)
-        recorder = stack.enter_context(RecordingWriter(args.record, axes=axes)) if args.record else None
+        try:
+            rerun = _open_rerun(stack, args.rrd, args.rerun_url, axes)
+            recorder = stack.enter_context(RecordingWriter(args.record, axes=axes)) if args.record else None
+        except (OSError, RuntimeError) as exc:  # rerun reports a file it cannot create as RuntimeError
+            print(f"adaptnav serve: {exc}", file=sys.stderr)
+            return 2
         daemon = Daemon(engine, listen, args.prefix, rerun=rerun, recorder=recorder)
         try:
             daemon.start()
@@ -332,3 +335,18 @@ def run_serve(args: Namespace) -> int:
             pass
         print("adaptnav serve: stopping", file=sys.stderr, flush=True)
     return 0
+
+
+def _open_rerun(
+    stack: ExitStack, rrd: str | None, url: str | None, axes: dict[str, tuple[str, ...]]
+) -> RerunLogger | None:
+    """The Rerun logger of ``--rrd`` and/or ``--rerun-url`` (closed with ``stack``), or None."""
+    if not (rrd or url):
+        return None
+    rerun = RerunLogger(recording_id=f"adaptnavd-{time.strftime('%Y%m%dT%H%M%S')}", axes=axes)
+    stack.callback(rerun.close)
+    if rrd:
+        rerun.save(rrd)
+    if url:
+        rerun.connect_grpc(url)
+    return rerun

@@ -5,9 +5,11 @@ In one process: the daemon (router on ``--listen``) with a Rerun logger writing 
 wire and holds each sensor's liveliness token; and a client that subscribes to the estimates and
 events. The estimator starts from its default priors (only the axis names are configured) and
 learns the rest from the data. At the end it prints what went through and the accuracy check
-of DESIGN's yardsticks: the RMS position error against the simulated truth, the mean predicted
-sigma, and the calibration ratio mean(err² / predicted variance), which is 1 for an honest
-accuracy indication. Runs headless; no viewer is started.
+of DESIGN's yardsticks (:func:`adaptnav.accuracy.calibration`): the RMS position error against
+the simulated truth, the RMS of the predicted sigma, and the calibration ratio
+mean(err² / predicted variance), which is 1 for an honest accuracy indication, over the second
+half of the run (past the start-up transient, whose huge initial variances would dominate). Runs headless; no
+viewer is started.
 """
 
 from __future__ import annotations
@@ -18,12 +20,12 @@ import threading
 import time
 from argparse import Namespace
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import zenoh
 
+from adaptnav.accuracy import Calibration, calibration
 from adaptnav.config import EngineConfig, VehicleConfig
 from adaptnav.engine import Engine
 from adaptnav.io import messages
@@ -102,83 +104,58 @@ class EstimateCollector:
             time.sleep(0.02)
 
 
-@dataclass(frozen=True)
-class AxisAccuracy:
-    """How the estimates of one axis compare with the truth (DESIGN's calibration yardstick)."""
-
-    vehicle: str
-    axis: str
-    n: int
-    rms_error: float
-    mean_sigma: float
-    calibration: float
-    inside_2sigma: float
-
-
 def position_accuracy(
-    estimates: Sequence[Estimate], truth: TruthTrack, vehicle: str, axes: Sequence[str]
-) -> list[AxisAccuracy]:
-    """Per axis: RMS of (estimate - truth), mean predicted sigma, mean(err²/var), share inside 2 sigma.
+    estimates: Sequence[Estimate],
+    truth: TruthTrack,
+    vehicle: str,
+    axes: Sequence[str],
+    since: float = -math.inf,
+) -> dict[str, Calibration]:
+    """Per axis, the calibration of the position estimates of ``vehicle`` from ``since`` on.
 
-    The truth is interpolated to each estimate's time (it is reported at every sample time, so
-    the interpolation is exact there); estimates with a zero predicted variance are left out of
-    the ratio.
+    The truth is interpolated to each estimate's time (it is reported at every sample time, so it
+    is exact there); estimates outside the truth's time span, or with a zero predicted variance
+    (a sensor with no noise), are left out.
     """
     mine = [e for e in estimates if e.vehicle == vehicle]
-    if not mine:
-        return []
     t_truth = truth.t_ns / 1e9
     t = np.array([e.t for e in mine])
-    inside = (t >= t_truth[0]) & (t <= t_truth[-1])
-    result = []
+    start = max(since, t_truth[0])
+    inside = (t >= start) & (t <= t_truth[-1]) if mine else np.zeros(0, dtype=bool)
+    result = {}
     for k, axis in enumerate(axes):
         position = np.array([e.position[k] for e in mine])[inside]
         variance = np.array([e.var_position[k] for e in mine])[inside]
-        err = position - np.interp(t[inside], t_truth, truth.position[:, k])
         positive = variance > 0
-        result.append(
-            AxisAccuracy(
-                vehicle=vehicle,
-                axis=axis,
-                n=int(err.size),
-                rms_error=float(np.sqrt(np.mean(err**2))),
-                mean_sigma=float(np.mean(np.sqrt(variance))),
-                calibration=float(np.mean(err[positive] ** 2 / variance[positive])),
-                inside_2sigma=float(np.mean(err**2 <= 4 * variance)),
-            )
-        )
+        if positive.any():
+            err = position - np.interp(t[inside], t_truth, truth.position[:, k])
+            result[axis] = calibration(err[positive], variance[positive])
     return result
-
-
-def _truth_of(message: SimMessage) -> Truth:
-    assert isinstance(message.payload, Truth)
-    return message.payload
 
 
 def run_live(
     sim_messages: Sequence[SimMessage],
     axes: dict[str, tuple[str, ...]],
     listen: str,
-    rrd: str | Path,
+    logger: RerunLogger,
     speed: float = 0.0,
     prefix: str = "adaptnav",
-    recording_id: str = "adaptnav-demo",
+    config: EngineConfig | None = None,
 ) -> tuple[PublishStats, EstimateCollector]:
-    """Daemon + publisher + collector over loopback; writes the Rerun recording to ``rrd``."""
-    engine = Engine(EngineConfig(vehicles={v: VehicleConfig(axes=names) for v, names in axes.items()}))
-    logger = RerunLogger(recording_id, axes=axes).save(rrd)
-    try:
-        with Daemon(engine, listen, prefix, rerun=logger), EstimateCollector(listen, prefix) as collector:
-            with SimPublisher(listen, prefix, speed=speed, silence_periods=SILENCE_PERIODS) as publisher:
-                stats = publisher.publish(sim_messages)
-                collector.wait(stats.samples, timeout=60.0 + stats.wall_s)
-            collector.sync()  # the sensors' departures (their tokens went with the publisher) reach us
-        # The daemon never reads truth; the dashboard shows it next to the estimates.
-        for message in sim_messages:
-            if message.topic_kind == "truth":
-                logger.log_truth(message.vehicle, _truth_of(message))
-    finally:
-        logger.close()
+    """Daemon + publisher + collector over loopback, everything logged to ``logger`` (not closed).
+
+    ``config`` holds the estimator's priors; by default only the axes are configured and every
+    sensor gets the prior of its kind."""
+    engine = Engine(config or EngineConfig(vehicles={v: VehicleConfig(axes=names) for v, names in axes.items()}))
+    with Daemon(engine, listen, prefix, rerun=logger), EstimateCollector(listen, prefix) as collector:
+        with SimPublisher(listen, prefix, speed=speed, silence_periods=SILENCE_PERIODS) as publisher:
+            stats = publisher.publish(sim_messages)
+            collector.wait(stats.samples, timeout=60.0 + stats.wall_s)
+        collector.sync()  # the sensors' departures (their tokens went with the publisher) reach us
+    # The daemon never reads truth; the dashboard shows it next to the estimates.
+    for message in sim_messages:
+        if isinstance(message.payload, Truth):
+            logger.log_truth(message.vehicle, message.payload)
     return stats, collector
 
 
@@ -187,7 +164,8 @@ def _summary(
     duration: float,
     stats: PublishStats,
     collector: EstimateCollector,
-    accuracy: list[AxisAccuracy],
+    accuracy: dict[tuple[str, str], Calibration],
+    since: float,
     rrd: str | Path,
 ) -> str:
     rejected = sum(1 for e in collector.events if e.type == "input_rejected")
@@ -199,11 +177,13 @@ def _summary(
         f"  received {len(collector.estimates)} estimates, {collector.params_reports} parameter reports,"
         f" {len(collector.events)} events ({left} sensor_left, {rejected} input_rejected)",
     ]
-    for a in accuracy:
+    lines.append("  priors: the scenario's nominal parameters")
+    lines.append(f"  accuracy over the second half of the run (t >= {since:g} s), against the truth:")
+    for (vehicle, axis), c in accuracy.items():
         lines.append(
-            f"  {a.vehicle}/{a.axis}: RMS position error {a.rms_error:.4g} m,"
-            f" mean predicted sigma {a.mean_sigma:.4g} m,"
-            f" calibration mean(err²/var) {a.calibration:.3g}, inside 2 sigma {100 * a.inside_2sigma:.1f}%"
+            f"    {vehicle}/{axis}: RMS position error {c.rmse:.4g} m,"
+            f" predicted RMS sigma {c.predicted_rms:.4g} m,"
+            f" calibration mean(err²/var) {c.nees:.3g}, inside 2 sigma {100 * c.inside_2sigma:.1f}%"
         )
     lines.append(f"  wrote {rrd} (open it with: rerun {rrd})")
     return "\n".join(lines)
@@ -223,19 +203,29 @@ def run_demo(args: Namespace) -> int:
     sim = simulate(scenario)
     sim_messages = [m for m in sim.messages() if m.t < duration]
     try:
-        stats, collector = run_live(sim_messages, sim.axes, listen, args.rrd, speed=args.speed)
+        logger = RerunLogger(f"adaptnav-demo-{scenario.name}", axes=sim.axes).save(args.rrd)
+    except RuntimeError as exc:  # rerun reports a file it cannot create as RuntimeError
+        print(f"adaptnav demo: {exc}", file=sys.stderr)
+        return 2
+    try:
+        # The scenario's nominal parameters are the priors: learning them online is self-tuning's job.
+        stats, collector = run_live(sim_messages, sim.axes, listen, logger, speed=args.speed,
+                                    config=sim.engine_config())
     except zenoh.ZError as exc:
         print(
             f"adaptnav demo: cannot listen on {listen} (is `adaptnav serve` running?): {exc}", file=sys.stderr
         )
         return 1
-    accuracy = [
-        a
+    finally:
+        logger.close()
+    since = duration / 2  # the second half of the run: past the start-up transient
+    accuracy = {
+        (vehicle, axis): c
         for vehicle, run in sim.vehicles.items()
-        for a in position_accuracy(collector.estimates, run.truth, vehicle, run.axes)
-    ]
-    print(_summary(scenario.name, duration, stats, collector, accuracy, args.rrd))
-    if not collector.estimates or any(not math.isfinite(a.calibration) for a in accuracy):
+        for axis, c in position_accuracy(collector.estimates, run.truth, vehicle, run.axes, since).items()
+    }
+    print(_summary(scenario.name, duration, stats, collector, accuracy, since, args.rrd))
+    if not accuracy or not all(math.isfinite(c.nees) for c in accuracy.values()):
         print("adaptnav demo: no usable estimates came back", file=sys.stderr)
         return 1
     return 0

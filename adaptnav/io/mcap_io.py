@@ -6,9 +6,13 @@ stores the axis names of each vehicle in the ``adaptnav`` metadata record as ``a
 
 Reading: :func:`read_recording` yields every message in ``log_time`` order, ties in file order
 (the order of ``mcap``'s own ``log_time_order`` iteration). Chunks that do not overlap in time are
-read one at a time and sorted locally, which is about three times faster than the library's
-general merge; overlapping chunks fall back to that merge. A file whose summary section is
-missing or damaged (a recorder that was killed) is read sequentially as far as it goes.
+read one at a time, decoded by :mod:`adaptnav.io.mcap_framing` and sorted locally, which is many
+times faster than the library's general merge; overlapping chunks fall back to that merge. A
+file whose summary section is missing or damaged (a recorder that was killed) is read
+sequentially as far as it goes.
+
+The file layout is that of the ``mcap`` library's ``Writer`` with its defaults; the writing is
+:class:`~adaptnav.io.mcap_framing.ChunkedWriter`'s.
 """
 
 from __future__ import annotations
@@ -18,18 +22,29 @@ import math
 import os
 import struct
 from collections.abc import Iterable, Iterator, Mapping, Sequence
-from typing import IO, NamedTuple
+from typing import IO
 
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, ChunkIndex, Message
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.stream_reader import StreamReader
 from mcap.summary import Summary
-from mcap.writer import CompressionType, Writer
 
 from adaptnav import __version__
+from adaptnav.io.mcap_framing import ChunkedWriter, RecordedMessage, chunk_messages, chunk_records
 from adaptnav.io.messages import is_name, json_schema, parse_topic
+
+__all__ = [
+    "METADATA_NAME",
+    "RecordedMessage",
+    "RecordingError",
+    "RecordingWriter",
+    "read_recording",
+    "recording_axes",
+    "recording_message_count",
+    "seconds_to_ns",
+]
 
 METADATA_NAME = "adaptnav"
 """Name of the MCAP metadata record carrying ``axes.<vehicle>``."""
@@ -40,15 +55,6 @@ _READ_ERRORS = (McapError, struct.error, ValueError, EOFError, OSError)
 
 class RecordingError(Exception):
     """A recording that cannot be read (the message is a one-line reason, naming the file)."""
-
-
-class RecordedMessage(NamedTuple):
-    """One message of a recording."""
-
-    topic: str
-    log_time_ns: int
-    publish_time_ns: int
-    data: bytes
 
 
 def seconds_to_ns(t: float) -> int:
@@ -78,7 +84,8 @@ class RecordingWriter:
         self._channels: dict[str, int] = {}
         self._closed = False
         self._file: IO[bytes] = open(path, "wb")  # noqa: SIM115 - closed in close()
-        self._writer = Writer(self._file, compression=CompressionType.ZSTD)
+        # zstd level 1: on wire-v1 JSON twice as fast as the default level 3, and smaller
+        self._writer = ChunkedWriter(self._file, compression="zstd", zstd_level=1)
         self._writer.start(profile="", library=library)
 
     def __enter__(self) -> RecordingWriter:
@@ -168,27 +175,20 @@ def _non_overlapping(chunks: Sequence[ChunkIndex]) -> bool:
     )
 
 
-def _by_log_time(m: Message) -> int:
-    return m.log_time
-
-
-def _chunkwise(f: IO[bytes], summary: Summary, chunks: Iterable[ChunkIndex]) -> Iterator[RecordedMessage]:
+def _chunkwise(f: IO[bytes], summary: Summary,
+               chunks: Iterable[ChunkIndex]) -> Iterator[list[RecordedMessage]]:
     topics = {c.id: c.topic for c in summary.channels.values()}
     for index in chunks:
         f.seek(index.chunk_start_offset + 9)  # skip the opcode byte and the record length
-        records = breakup_chunk(Chunk.read(ReadDataStream(f)), validate_crc=True)
-        messages = [r for r in records if type(r) is Message]
-        messages.sort(key=_by_log_time)
-        for m in messages:
-            yield RecordedMessage(topics[m.channel_id], m.log_time, m.publish_time, m.data)
+        yield chunk_messages(chunk_records(Chunk.read(ReadDataStream(f))), topics)
 
 
-def _merged(f: IO[bytes]) -> Iterator[RecordedMessage]:
+def _merged(f: IO[bytes]) -> Iterator[list[RecordedMessage]]:
     for _, channel, m in make_reader(f, validate_crcs=True).iter_messages(log_time_order=True):
-        yield RecordedMessage(channel.topic, m.log_time, m.publish_time, m.data)
+        yield [RecordedMessage(channel.topic, m.log_time, m.publish_time, m.data)]
 
 
-def _sequential(f: IO[bytes], path: str | os.PathLike[str]) -> Iterator[RecordedMessage]:
+def _sequential(f: IO[bytes], path: str | os.PathLike[str]) -> Iterator[list[RecordedMessage]]:
     """Read in file order as far as the file goes, then sort; raise after yielding if it was cut short."""
     topics: dict[int, str] = {}
     messages: list[RecordedMessage] = []
@@ -204,12 +204,13 @@ def _sequential(f: IO[bytes], path: str | os.PathLike[str]) -> Iterator[Recorded
     except (*_READ_ERRORS, KeyError) as e:
         error = e
     messages.sort(key=lambda m: m.log_time_ns)
-    yield from messages
+    yield messages
     if error is not None:
         raise _fail(path, f"truncated or damaged after {len(messages)} readable messages", error)
 
 
-def _messages(f: IO[bytes], path: str | os.PathLike[str]) -> Iterator[RecordedMessage]:
+def _batches(f: IO[bytes], path: str | os.PathLike[str]) -> Iterator[list[RecordedMessage]]:
+    """The messages in log-time order, in lists (a chunk's worth when chunks do not overlap)."""
     try:
         summary = _summary(f)
         if summary is None or not summary.chunk_indexes:
@@ -230,7 +231,7 @@ def read_recording(path: str | os.PathLike[str]) -> Iterator[RecordedMessage]:
     Raises :class:`RecordingError` at once if the file cannot be opened or is not MCAP, and during
     iteration, after the readable messages, if it turns out truncated or damaged.
     """
-    return _messages(_open(path), path)
+    return itertools.chain.from_iterable(_batches(_open(path), path))
 
 
 def recording_axes(path: str | os.PathLike[str]) -> dict[str, list[str]]:

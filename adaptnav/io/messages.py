@@ -16,11 +16,11 @@ variance: those are bugs upstream and must never reach the wire.
 from __future__ import annotations
 
 import json
-import math
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, lru_cache
+from math import isfinite
 from typing import Annotated, Any, NamedTuple
 
 from pydantic import (
@@ -36,13 +36,13 @@ from pydantic import (
 )
 
 from adaptnav.types import (
+    SENSOR_KINDS,
     Command,
     Estimate,
     Event,
     Output,
     ParamReport,
     ParamValue,
-    SENSOR_KINDS,
     SensorKind,
     SensorSample,
     Truth,
@@ -273,10 +273,32 @@ def _readable_t(data: bytes | str) -> float | None:
         t = json.loads(data).get("t")
     except (ValueError, AttributeError):
         return None
-    return float(t) if type(t) in (int, float) and math.isfinite(t) else None
+    return float(t) if type(t) in (int, float) and isfinite(t) else None
 
 
 _KINDS = frozenset(SENSOR_KINDS)
+_NUMBER_TYPES = (int, float, bool)
+_scan_json = json.JSONDecoder().scan_once
+_as_float = float.__float__  # raises TypeError unless handed a float
+
+
+def _loads(data: bytes | str) -> Any:
+    """``json.loads(data)``, with its errors; quicker when ``data`` is bytes holding one JSON object.
+
+    Bytes that start with ``{`` and no NUL are what ``json.loads`` decodes as UTF-8 (with
+    ``surrogatepass``); when the object is all there is, its scanner's result is the answer. Anything
+    else (leading or trailing whitespace, other types, malformed text) goes through ``json.loads``.
+    """
+    if type(data) is bytes and data[:1] == b"{" and data[1:2] != b"\x00":
+        try:
+            text = data.decode("utf-8", "surrogatepass")
+            obj, end = _scan_json(text, 0)
+        except (ValueError, StopIteration):
+            pass
+        else:
+            if end == len(text):
+                return obj
+    return json.loads(data)
 
 
 def parse_sample(data: bytes | str) -> SensorSample | Rejection:
@@ -290,9 +312,27 @@ def parse_sample(data: bytes | str) -> SensorSample | Rejection:
     ``t`` increasing per sensor, axis count per vehicle.
     """
     try:
-        m = json.loads(data)
+        m = _loads(data)
     except ValueError:
         return Rejection("not JSON")
+    if type(m) is dict:
+        # The common case, decided without the general checks: a finite float t, a known kind and
+        # a non-empty list of floats with a finite sum (so each is finite).
+        t, kind, raw = m.get("t"), m.get("kind"), m.get("value")
+        if type(t) is float and type(kind) is str and type(raw) is list and kind in _KINDS and isfinite(t):
+            try:
+                value = tuple(map(_as_float, raw))
+            except TypeError:
+                value = ()
+            if value and isfinite(sum(value)):
+                std = m.get("std")
+                return SensorSample(t, kind, value, _hint_seq(m.get("seq")),
+                                    None if std is None else _hint_std(std, len(value)))
+    return _checked_sample(m)
+
+
+def _checked_sample(m: Any) -> SensorSample | Rejection:
+    """:func:`parse_sample` of any decoded JSON value, with the first reason it is not well-formed."""
     if not isinstance(m, dict):
         return Rejection("not a JSON object")
     for name in ("t", "kind", "value"):
@@ -314,12 +354,9 @@ def parse_sample(data: bytes | str) -> SensorSample | Rejection:
         value = tuple(float(x) for x in items)
     except OverflowError:  # an integer literal beyond float range
         return Rejection(_FIELD_REASONS["value"], t)
-    if not math.isfinite(sum(value)) and not all(math.isfinite(x) for x in value):
+    if not isfinite(sum(value)) and not all(isfinite(x) for x in value):
         return Rejection("non-finite value", t)
     return SensorSample(t, kind, value, _hint_seq(m.get("seq")), _hint_std(m.get("std"), len(value)))
-
-
-_NUMBER_TYPES = (int, float, bool)
 
 
 def _finite_time(t: Any) -> float | None:
@@ -330,7 +367,7 @@ def _finite_time(t: Any) -> float | None:
         value = float(t)
     except (TypeError, ValueError, OverflowError):
         return None
-    return value if math.isfinite(value) else None
+    return value if isfinite(value) else None
 
 
 def _hint_seq(seq: Any) -> int | None:
@@ -342,7 +379,7 @@ def _hint_std(std: Any, axes: int) -> tuple[float, ...] | None:
     if std is None or len(items) != axes or not all(type(x) in (int, float) for x in items):
         return None
     values = tuple(float(x) for x in items)
-    return values if all(math.isfinite(x) and x > 0.0 for x in values) else None
+    return values if all(isfinite(x) and x > 0.0 for x in values) else None
 
 
 def parse_command(data: bytes | str) -> Command | Rejection:
@@ -399,11 +436,53 @@ def _conforming(model: type[BaseModel], payload: dict[str, Any]) -> bytes:
 
 
 def encode_estimate(e: Estimate) -> bytes:
-    """The Estimate payload (hot path: checked by hand, not by the model, for speed)."""
-    if not (len(e.position) == len(e.velocity) == len(e.var_position) == len(e.var_velocity) > 0):
+    """The Estimate payload (hot path: checked by hand, not by the model, for speed).
+
+    The bytes are always those of the compact JSON encoder (:func:`_estimate_json`). When every
+    number is a finite ``float``, the seq an ``int`` and the names strings, they are formatted
+    from a template instead, which is quicker: ``%r`` of a float and ``%d`` of an int are exactly
+    what the encoder writes for them.
+    """
+    position, velocity, var_position, var_velocity = e.position, e.velocity, e.var_position, e.var_velocity
+    axes = len(position)
+    if not (axes == len(velocity) == len(var_position) == len(var_velocity) > 0):
         raise ValueError(f"estimate at t={e.t} has inconsistent axis counts")
-    if min(e.var_position) < 0 or min(e.var_velocity) < 0:
+    if min(var_position) < 0 or min(var_velocity) < 0:
         raise ValueError(f"estimate at t={e.t} has a negative variance")
+    numbers = (*position, *velocity, *var_position, *var_velocity)
+    # A sum of finite floats is finite unless it overflows, and then the encoder decides.
+    if (type(e.seq) is int and type(e.t) is float and set(map(type, numbers)) == _FLOAT
+            and isfinite(e.t + sum(numbers))):
+        try:
+            names = _estimate_names(e.sensors, e.mode)
+        except TypeError:  # unhashable names: the encoder decides
+            names = None
+        if names is not None:
+            return (_estimate_template(axes) % (e.t, e.seq, *numbers, names)).encode()
+    return _estimate_json(e)
+
+
+_FLOAT = frozenset({float})
+
+
+@cache
+def _estimate_template(axes: int) -> str:
+    """The ``%``-template of an Estimate payload with ``axes`` axes: t, seq, the numbers, the names."""
+    row = ",".join(["%r"] * axes)
+    return (f'{{"t":%r,"seq":%d,"position":[{row}],"velocity":[{row}],"var_position":[{row}],'
+            f'"var_velocity":[{row}]%s')
+
+
+@lru_cache(maxsize=256)
+def _estimate_names(sensors: tuple[str, ...], mode: str) -> str | None:
+    """The end of an Estimate payload, ``,"sensors":[...],"mode":"..."}``; None unless all are strings."""
+    if type(sensors) is not tuple or type(mode) is not str or not all(type(s) is str for s in sensors):
+        return None
+    return "," + _dumps({"sensors": sensors, "mode": mode})[1:]
+
+
+def _estimate_json(e: Estimate) -> bytes:
+    """The Estimate payload by the JSON encoder (raises ValueError on a non-finite number)."""
     return _dumps({
         "t": e.t,
         "seq": e.seq,

@@ -104,7 +104,7 @@ def _unobservable_covariance(
 def _limit_rows(F: np.ndarray, N: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """F restricted to N and the projector onto its zero eigenspace (the part that does not decay)."""
     FN = N.T @ F @ N
-    return FN, zero_eigenspace_projector(FN)
+    return FN, zero_eigenspace_projector(FN, scale=max(1.0, float(np.linalg.norm(F, 2))))
 
 
 def _added_variance(

@@ -27,15 +27,25 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import LinAlgError, solve_continuous_are, solve_discrete_are, solve_sylvester
+from scipy.linalg import (
+    LinAlgError,
+    solve_continuous_are,
+    solve_continuous_lyapunov,
+    solve_discrete_are,
+    solve_discrete_lyapunov,
+    solve_sylvester,
+)
 
 from adaptnav.filters.discretize import van_loan
 from adaptnav.models.assembly import assemble
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.models.statespace import StateSpaceModel
 from adaptnav.synthesis.reduction import Reduction, reduce_constants
-from adaptnav.synthesis.subspace import complement, touches, unobservable_subspace
+from adaptnav.synthesis.subspace import complement, decaying, touches, unobservable_subspace
 from adaptnav.synthesis.system import ContinuousSystem, continuous_system
+
+_POLISH = 2
+"""Newton steps after the Schur-method Riccati solvers (their residual is ~1e-9 relative here)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -225,11 +235,7 @@ def discrete_steady_state(
     W = np.eye(sys0.n) if split is None else split[0]
     N = np.zeros((sys0.n, 0)) if split is None else split[1]
     Phio, Ho = W.T @ Phi @ W, H @ W
-    try:
-        Po = solve_discrete_are(Phio.T, Ho.T, W.T @ Qd @ W, Rd)
-    except (LinAlgError, ValueError) as exc:
-        raise ValueError(f"no steady state for samples every {step:g} s: {exc}") from exc
-    Po = 0.5 * (Po + Po.T)
+    Po = _dare(Phio, W.T @ Qd @ W, Ho, Rd)
     Ko = Po @ Ho.T @ np.linalg.pinv(Ho @ Po @ Ho.T + Rd)
     Post = Po - Ko @ Ho @ Po
     return DiscreteSteadyState(
@@ -241,18 +247,42 @@ def _marginal_unobservable(F: np.ndarray, H: np.ndarray) -> tuple[np.ndarray, np
     """(W, N): bases of the observable quotient and of the unobservable subspace, when the latter has
     modes that do not decay; None when (F, H) is detectable."""
     N = unobservable_subspace(F, H)
-    if N.shape[1] == 0:
-        return None
-    ev = np.linalg.eigvals(N.T @ F @ N)
-    if (ev.real < -1e-12 * max(1.0, float(np.abs(F).max()))).all():
+    if N.shape[1] == 0 or decaying(N.T @ F @ N, max(1.0, float(np.linalg.norm(F, 2)))):
         return None
     return complement(N, F.shape[0]), N
 
 
 def _care(F: np.ndarray, Q: np.ndarray, H: np.ndarray, R: np.ndarray, S: np.ndarray) -> np.ndarray:
-    """Stabilising solution of the filter CARE with cross-intensity S."""
+    """Stabilising solution of the filter CARE with cross-intensity S, polished by Newton
+    (Kleinman) steps: P is the error covariance of the filter with the gain K(P), the Lyapunov
+    solution of (F - K H) P + P (F - K H)^T + Q - S K^T - K S^T + K R K^T = 0."""
     try:
         P = solve_continuous_are(F.T, H.T, Q, R, s=S)
     except (LinAlgError, ValueError) as exc:
         raise ValueError(f"the filter Riccati equation has no stabilising solution: {exc}") from exc
-    return 0.5 * (P + P.T)
+    Rinv = np.linalg.inv(R)
+    for _ in range(_POLISH):
+        K = (P @ H.T + S) @ Rinv
+        P = solve_continuous_lyapunov(F - K @ H, -(Q - S @ K.T - K @ S.T + K @ R @ K.T))
+        P = 0.5 * (P + P.T)
+    K = (P @ H.T + S) @ Rinv
+    if not decaying(F - K @ H, 0.0) or np.linalg.eigvalsh(P).min() < -1e-9 * max(1.0, np.abs(P).max()):
+        raise ValueError("the filter Riccati equation has no stabilising solution (a mode neither observed "
+                         "nor decaying)")
+    return P
+
+
+def _dare(Phi: np.ndarray, Qd: np.ndarray, H: np.ndarray, Rd: np.ndarray) -> np.ndarray:
+    """One-step prediction covariance of the discrete filter (DARE), polished by Hewer steps:
+    P = A P A^T + Qd + Phi K Rd K^T Phi^T with A = Phi (I - K H), K = P H^T (H P H^T + Rd)^+."""
+    try:
+        P = solve_discrete_are(Phi.T, H.T, Qd, Rd)
+    except (LinAlgError, ValueError) as exc:
+        raise ValueError(f"the discrete Riccati equation has no stabilising solution: {exc}") from exc
+    eye = np.eye(Phi.shape[0])
+    for _ in range(_POLISH):
+        K = P @ H.T @ np.linalg.pinv(H @ P @ H.T + Rd)
+        L = Phi @ K
+        P = solve_discrete_lyapunov(Phi @ (eye - K @ H), Qd + L @ Rd @ L.T)
+        P = 0.5 * (P + P.T)
+    return P

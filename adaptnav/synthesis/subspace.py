@@ -12,8 +12,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import schur
 
-RANK_TOL = 1e-10
-"""Relative tolerance of every rank decision (singular values below it times the scale are zero)."""
+RANK_TOL = 1e-13
+"""Relative tolerance of the rank decisions (singular values below it times the scale are zero): a
+slow bias (gamma = 1e-5) is told from the coordinate only through gamma^2 ~ 1e-10 terms."""
 
 
 def null_space(M: np.ndarray, scale: float | None = None, tol: float = RANK_TOL) -> np.ndarray:
@@ -57,14 +58,25 @@ def controllable_subspace(F: np.ndarray, B: np.ndarray, tol: float = RANK_TOL) -
     return complement(unobservable_subspace(F.T, B.T, tol), F.shape[0])
 
 
-def zero_eigenspace_projector(A: np.ndarray, tol: float = 1e-7) -> np.ndarray:
+ZERO_EIG_TOL = 1e-7
+"""Eigenvalues below this times the system's scale count as zero: loose enough for a defective zero
+eigenvalue (its computed value scatters as sqrt(eps)) and for bases that are exact to ~1e-10 only."""
+
+
+def decaying(A: np.ndarray, scale: float) -> bool:
+    """Whether every eigenvalue of the small matrix A has Re < -ZERO_EIG_TOL * scale."""
+    return bool((np.linalg.eigvals(A).real < -ZERO_EIG_TOL * scale).all())
+
+
+def zero_eigenspace_projector(A: np.ndarray, scale: float = 1.0, tol: float = ZERO_EIG_TOL) -> np.ndarray:
     """Spectral projector onto the generalised eigenspace of the (near-)zero eigenvalues of a small
-    square matrix, along the other generalised eigenspaces; |lambda| <= tol * ||A|| counts as zero
-    (loose enough for a defective zero eigenvalue, whose computed value scatters as sqrt(eps))."""
+    square matrix, along the other generalised eigenspaces; |lambda| <= tol * scale counts as zero
+    (``scale``: the size of the system A was restricted from; loose enough for a defective zero
+    eigenvalue, whose computed value scatters as sqrt(eps))."""
     k = A.shape[0]
     if k == 0:
         return np.zeros((0, 0))
-    threshold = tol * max(float(np.linalg.norm(A, 2)), 1e-300)
+    threshold = tol * scale
     _, Zs, nz = schur(A, output="complex", sort=lambda x: abs(x) <= threshold)
     if nz == 0:
         return np.zeros((k, k))
