@@ -208,7 +208,8 @@ def test_a_directory_is_not_a_recording(tmp_path):
         read_recording(tmp_path)
 
 
-def test_a_damaged_chunk_is_reported(tmp_path):
+@pytest.mark.parametrize("where", ["middle", "zstd frame header"])
+def test_a_damaged_chunk_is_reported(tmp_path, where):
     path = tmp_path / "rec.mcap"
     with RecordingWriter(path) as w:
         for k in range(200):
@@ -216,8 +217,11 @@ def test_a_damaged_chunk_is_reported(tmp_path):
     data = bytearray(path.read_bytes())
     with open(path, "rb") as f:
         chunk = make_reader(f).get_summary().chunk_indexes[0]
-    middle = chunk.chunk_start_offset + chunk.chunk_length // 2
-    data[middle:middle + 8] = bytes(8)
+    # opcode, length, three times, CRC, "zstd" with its length, records length
+    records = chunk.chunk_start_offset + 9 + 3 * 8 + 4 + 4 + 4 + 8
+    assert data[records:records + 4] == b"\x28\xb5\x2f\xfd"  # the zstd frame magic
+    start = chunk.chunk_start_offset + chunk.chunk_length // 2 if where == "middle" else records
+    data[start:start + 8] = bytes(8)
     path.write_bytes(bytes(data))
     with pytest.raises(RecordingError) as info:
         list(read_recording(path))

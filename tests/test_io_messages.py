@@ -3,7 +3,9 @@
 import importlib.util
 import json
 import math
+import random
 import re
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +16,8 @@ from adaptnav.io.messages import (
     NAME_PATTERN,
     Rejection,
     TopicParts,
+    _checked_sample,
+    _loads,
     decode_estimate,
     decode_event,
     decode_params,
@@ -455,3 +459,155 @@ def test_keys_that_are_not_wire_v1_parse_to_none(key):
 def test_name_rule_is_64_ascii_letters_digits_dash_underscore():
     assert is_name("a" * 64) and is_name("A-z_09") and not is_name("a" * 65)
     assert not is_name("a.b") and not is_name(None) and not is_name("a\n")
+
+
+# ---------------------------------------------------------------- the hot paths agree with the general ones
+
+
+def _json_estimate(e):
+    """The Estimate payload as the JSON encoder writes it, with the encoder's own checks (the reference)."""
+    if not (len(e.position) == len(e.velocity) == len(e.var_position) == len(e.var_velocity) > 0):
+        raise ValueError("axes")
+    if min(e.var_position) < 0 or min(e.var_velocity) < 0:
+        raise ValueError("negative")
+    payload = {"t": e.t, "seq": e.seq, "position": e.position, "velocity": e.velocity,
+               "var_position": e.var_position, "var_velocity": e.var_velocity, "sensors": e.sensors,
+               "mode": e.mode}
+    return json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
+
+
+def _outcome(f, *args):
+    """What ``f(*args)`` returns, or the type of what it raises."""
+    try:
+        return f(*args)
+    except Exception as error:
+        return type(error)
+
+
+def _random_float(rng):
+    return rng.choice([
+        lambda: rng.uniform(-1e4, 1e4),
+        lambda: rng.choice([-1, 1]) * 10 ** rng.uniform(-324, 308.25),
+        lambda: float(rng.randint(-10**17, 10**17)),
+        lambda: rng.choice([0.0, -0.0, 5e-324, -5e-324, 1.7976931348623157e308, 1e16, 1e-5, 1e22, 0.1]),
+        lambda: rng.choice([math.nan, math.inf, -math.inf]) if rng.random() < 0.05 else 1.5,
+    ])()
+
+
+def _random_estimate(rng):
+    axes = rng.choice([1, 1, 2, 2, 3, 4])
+    n = axes if rng.random() > 0.02 else axes + 1
+
+    def row(non_negative=False):
+        values = [_random_float(rng) for _ in range(n if rng.random() < 0.5 else axes)]
+        if non_negative and rng.random() < 0.97:
+            values = [abs(v) for v in values]
+        if rng.random() < 0.3:
+            values = [values[0]] * len(values)  # a covariance shared by the axes
+        return tuple(values)
+
+    sensors = rng.choice([(), ("gnss",), ("gnss", "dvl", "imu"), ("é", 'q"uote', "tab\t", "\u2603")])
+    mode = rng.choice(["normal", "initializing", "degraded \\ \n", "ünïcode"])
+    return Estimate("v", _random_float(rng), rng.randint(0, 10**12), row(), row(), row(True), row(True),
+                    sensors, mode)
+
+
+def test_estimate_bytes_are_the_json_encoders_for_random_estimates():
+    rng = random.Random(2)
+    outcomes = Counter()
+    for _ in range(20000):
+        e = _random_estimate(rng)
+        ours, reference = _outcome(encode_estimate, e), _outcome(_json_estimate, e)
+        assert ours == reference, e
+        outcomes[type(ours).__name__] += 1
+    assert outcomes["bytes"] > 10000 and outcomes["type"] > 1000  # both well-formed and refused ones
+
+
+class _Name(str):
+    pass
+
+
+@pytest.mark.parametrize("e", [
+    Estimate("v", 1.0, 2, (1,), (2,), (3,), (4,), ("a",), "m"),  # integers
+    Estimate("v", 1, 2, (1.0,), (2.0,), (3.0,), (4.0,), ("a",), "m"),
+    Estimate("v", 1.0, True, (1.0,), (2.0,), (3.0,), (4.0,), ("a",), "m"),  # booleans
+    Estimate("v", 1.0, 2, (True,), (2.0,), (3.0,), (4.0,), ("a",), "m"),
+    Estimate("v", 1.0, np.int64(2), (1.0,), (2.0,), (3.0,), (4.0,), ("a",), "m"),  # not JSON-encodable
+    Estimate("v", np.float64(1.5), 2, (np.float64(-0.0),), (2.0,), (np.float64(3.0),), (4.0,), ("a",), "m"),
+    Estimate("v", 1.0, 2, [1.0, 2.0], [2.0, 3.0], [3.0, 3.0], [4.0, 4.0], ["a", "b"], "m"),  # lists
+    Estimate("v", 1.0, 2, (1.0,), (2.0,), (3.0,), (4.0,), ("a", None, 3), "m"),  # not names
+    Estimate("v", 1.0, 2, (1.0,), (2.0,), (3.0,), (4.0,), (["a"],), "m"),  # unhashable
+    Estimate("v", 1.0, 2, (1.0,), (2.0,), (3.0,), (4.0,), (_Name("a"),), _Name("m")),
+    Estimate("v", 1.0, 2, (1.0,), (2.0,), (3.0,), (4.0,), ("a",), None),
+    Estimate("v", 1.0, 2, (1e308,), (1e308,), (1e308,), (1e308,), ("a",), "m"),  # a sum that overflows
+    Estimate("v", 1.0, 2, (1.0,), (2.0,), ("3",), (4.0,), ("a",), "m"),
+])
+def test_estimates_with_odd_types_encode_as_the_json_encoder_does(e):
+    assert _outcome(encode_estimate, e) == _outcome(_json_estimate, e)
+
+
+def _random_sample_payload(rng):
+    """A JSON object, mostly a well-formed SensorSample, often not, in many spellings."""
+    def number():
+        return rng.choice([_random_float(rng), rng.randint(-5, 5), True, False, 10**400])
+
+    def anything():
+        return rng.choice([None, "x", "1.5", [], {}, [1.0], {"a": 1}, number()])
+
+    m = {}
+    if rng.random() < 0.97:
+        m["t"] = rng.uniform(0, 1e5) if rng.random() < 0.5 else rng.choice([_random_float(rng), anything()])
+    if rng.random() < 0.97:
+        m["kind"] = rng.choice(["position", "velocity", "acceleration"] * 5 + ["Position", "", 3, ["position"]])
+    if rng.random() < 0.97:
+        value = [rng.choice([_random_float(rng), _random_float(rng), number(), anything()])
+                 for _ in range(rng.choice([0, 1, 2, 2, 3]))]
+        if rng.random() < 0.5:
+            value = [_random_float(rng) for _ in value]
+        m["value"] = rng.choice([value, value, value[0] if value else 1.0, anything()])
+    if rng.random() < 0.5:
+        m["seq"] = rng.choice([rng.randint(0, 99), -1, 1.0, True, "4", None])
+    if rng.random() < 0.3:
+        m["std"] = rng.choice([[0.1] * 2, [1.0], 0.5, [0.0, 1.0], [-1.0], "x", None, [True, 1]])
+    if rng.random() < 0.1:
+        m["later"] = {"field": [1, 2]}
+    keys = list(m)
+    rng.shuffle(keys)
+    text = json.dumps({k: m[k] for k in keys}, separators=rng.choice([(",", ":"), (", ", ": ")]))
+    return rng.choice([
+        lambda: text.encode(), lambda: text.encode(), lambda: text, lambda: f" {text}\n".encode(),
+        lambda: text.encode() + b"x", lambda: text.encode("utf-16"), lambda: text.encode("utf-16-le"),
+        lambda: b"\xef\xbb\xbf" + text.encode(), lambda: bytearray(text.encode()), lambda: text.encode()[:-1],
+    ])()
+
+
+def _checked(data):
+    """parse_sample's decision taken by the general checks alone."""
+    try:
+        m = json.loads(data)
+    except ValueError:
+        return Rejection("not JSON")
+    return _checked_sample(m)
+
+
+def test_parse_sample_decides_exactly_as_its_general_checks():
+    rng = random.Random(5)
+    outcomes = Counter()
+    for _ in range(20000):
+        data = _random_sample_payload(rng)
+        ours, reference = parse_sample(data), _checked(data)
+        assert ours == reference, data
+        if isinstance(ours, SensorSample):
+            assert [type(x) for x in (ours.t, *ours.value)] == [type(x) for x in (reference.t, *reference.value)]
+        outcomes[" ".join(ours.reason.split(" ")[:2]) if isinstance(ours, Rejection) else "accepted"] += 1
+    assert outcomes["accepted"] > 5000 and len(outcomes) == 8, outcomes
+
+
+@pytest.mark.parametrize("data", [
+    b'{"t":1}', b'{"t":1}  ', b' {"t":1}', b'{"t":1}x', b'{"t":1}{}', b'{"t":', b"{", b"{}", b'{"a":x}',
+    b'{"a":[1,x]}', b'{\x00"\x00}\x00', "{\"t\":1}".encode("utf-16-le"), b"\xff\xfe{\x00}\x00",
+    b'{"s":"\xc3\xa9"}', b'{"s":"\xff"}', b'{"s":"\xed\xa0\x80"}', b'{"s":"\\ud800"}', b'{"t":NaN}',
+    b'{"t":1e999}', b'{"a":1,"a":2}', "{\"é\":1}", bytearray(b'{"t":1}'), b"[1]", b"",
+])
+def test_the_quick_json_reading_is_json_loads(data):
+    assert repr(_outcome(_loads, data)) == repr(_outcome(json.loads, data))

@@ -123,8 +123,7 @@ def test_memory_mode_from_exact_initial_position_and_velocity(C1: float, t: floa
     m = assemble(motion, {})
     kf = ContinuousDiscreteKF(m, t=0.0)
     kf.update(m.velocity, 0.0, 0.0)  # v(0) known exactly
-    for k in range(1, 101):  # in 100 steps: one Van Loan step of beta t = 10 is good to ~5e-8 only
-        kf.predict(t * k / 100)
+    kf.predict(t)  # one step, however long
     form = cf.memory_known_initial(100.0, 1e-3, t, C1 * C1)
     assert kf.output(m.position)[1] == pytest.approx(form.D_s, rel=1e-9)
     assert kf.output(m.velocity)[1] == pytest.approx(form.D_v, rel=1e-9)
@@ -136,8 +135,7 @@ def test_memory_mode_a_priori_only() -> None:
     m = assemble(MotionParams(**AIRCRAFT, var_c0=0.0, var_c1=25.0), {})
     for t, rms in ((100.0, 1103.4), (10000.0, 65574.5)):
         kf = ContinuousDiscreteKF(m, t=0.0)
-        for k in range(1, 101):
-            kf.predict(t * k / 100)
+        kf.predict(t)
         form = cf.memory_a_priori(100.0, 1e-3, t, var_c1=25.0)
         assert kf.output(m.position)[1] == pytest.approx(form.D_s, rel=1e-9)
         assert math.sqrt(form.D_s) == pytest.approx(rms, abs=0.06)

@@ -62,6 +62,16 @@ def test_position_astro_region_2_is_invariant_and_uses_both() -> None:
     assert a.book_gap == pytest.approx(806.0 / 769.8, rel=1e-3)
 
 
+def test_position_and_level_accelerometer_is_invariant() -> None:
+    """§4.3 case (b) (4.44)-(4.45): accelerometer noise below the signal everywhere: both meters,
+    invariant, D = sqrt(2) sigma3^(1/2) sigma1^(3/2) (theory ch01-04 oracle 11)."""
+    a = analyze(AIRCRAFT, {"pos": POS, "acc": SensorParams(kind="acceleration", sigma2=1e-4, Omega=0.0)})
+    assert a.book is not None and a.book.invariant and a.book_uses == ("acc", "pos")
+    assert a.book.D_s == pytest.approx(math.sqrt(2.0 * 0.01) * 1e3**1.5)
+    assert a.book_gap == pytest.approx(1.0, abs=1e-3)
+    assert a.invariant and a.used == ("acc", "pos")
+
+
 def test_two_position_meters_case_1_uses_the_better_meter() -> None:
     """§10.4 case 1: the meter with the smaller white noise and the smaller slow error alone."""
     sensors = {"a": SensorParams(kind="position", sigma2=1e6, B2=9e4, gamma=1e-3),

@@ -65,6 +65,28 @@ def test_integrator_chains_follow_the_butterworth_lemma(n: int) -> None:
     assert ss.D_s == pytest.approx(sigma2 * ss.K[0, 0], rel=1e-10)  # white-noise identity, oracle 16
 
 
+@pytest.mark.parametrize(("sigma2_2", "D"), [(1.0, math.sqrt(3.0) / 2.0), (0.09, 0.29898)])
+def test_three_meter_example_position_and_velocity(sigma2_2: float, D: float) -> None:
+    """Theory ch01-04 oracle 11 (4.46)-(4.49): S_ss = A^2/omega^4 with A = sigma1 = 1; the exact
+    two-channel optimum sqrt(3)/2 (0.29898 at sigma2 = 0.3), poles of
+    s^2 + sqrt(rho2^2 + 2 rho1 rho2) s + rho1 rho2, rho1 = sigma2/sigma1, rho2 = A/sigma2; the
+    invariant (4.49) gives sigma1 sigma2 = 1 at sigma2 = 1: 7.5% more in rms than the optimum
+    (6.9% more than the filter (4.47), D = 0.875: the book's "6%")."""
+    model = chain(2, 1.0, 1.0)
+    n = model.n
+    hv = np.eye(n)[1]
+    meas = {**model.measurements, "v": Measurement("v", "velocity", hv, sigma2_2, hv, sigma2_2, np.zeros(n))}
+    model = StateSpaceModel(model.states, model.F, model.Qc, model.P0, model.diffuse, model.position,
+                            model.velocity, meas)
+    ss = steady_state(model)
+    assert ss.D_s == pytest.approx(D, abs=1e-5)
+    r1, r2 = math.sqrt(sigma2_2), 1.0 / math.sqrt(sigma2_2)
+    expected = np.roots([1.0, math.sqrt(r2 * r2 + 2 * r1 * r2), r1 * r2])
+    assert np.sort_complex(ss.poles) == pytest.approx(np.sort_complex(expected), rel=1e-9)
+    if sigma2_2 == 1.0:
+        assert math.sqrt(1.0 / ss.D_s) == pytest.approx(1.0746, abs=1e-4)
+
+
 @pytest.mark.parametrize(("n", "D"), [(1, 1.4), (2, 1.171324), (3, 1.390604)])
 def test_integrator_chain_numbers(n: int, D: float) -> None:
     """Theory ch01-04 oracle 2: A_k = 2, B = 0.7."""
@@ -146,6 +168,8 @@ def test_astro_inertial_alone_with_correlated_noise() -> None:
     assert cf.astro_inertial(100.0, 1e-5, 2e-5).D_s == pytest.approx(ss.D_s, rel=6e-3)
     biased = design(motion, {"a": SensorParams(kind="acceleration", sigma2=2e-5, B2=1e-12)})
     assert biased.D_s - ss.D_s == pytest.approx(1e-12 / SCHULER_OMEGA**4, rel=1e-9)  # b/Omega^2
+    known = design(motion.replace(var_c0=0.2), {"a": SensorParams(kind="acceleration", sigma2=2e-5, B2=1e-12)})
+    assert known.D_s - ss.D_s == pytest.approx(1.0 / (1.0 / 0.2 + SCHULER_OMEGA**4 / 1e-12), rel=1e-9)
 
 
 @pytest.mark.parametrize(("sigma2_2", "D"), [(0.01, 65.0), (1.0, 650.0)])

@@ -251,10 +251,7 @@ class Daemon:
         self.stats.queries += 1
         try:
             parts = messages.parse_topic(str(query.key_expr))
-            if parts is not None and parts.prefix == self.prefix:
-                vehicles = [parts.vehicle]
-            else:
-                vehicles = sorted(self._vehicles)
+            vehicles = [parts.vehicle] if parts is not None and parts.prefix == self.prefix else sorted(self._vehicles)
             for vehicle in vehicles:
                 key = zenoh.KeyExpr(messages.topic(self.prefix, vehicle, "state"))
                 if key.intersects(query.key_expr):

@@ -73,15 +73,18 @@ class RecordedMessage(NamedTuple):
 
 
 def chunk_records(chunk: Chunk) -> bytes:
-    """The uncompressed records of a chunk; ValueError if the compression or the CRC is wrong."""
-    if chunk.compression == "zstd":
-        records = zstandard.decompress(chunk.data, chunk.uncompressed_size)
-    elif chunk.compression == "lz4":
-        records = lz4.frame.decompress(chunk.data)
-    elif chunk.compression == "":
-        records = chunk.data
-    else:
-        raise ValueError(f"unsupported chunk compression {chunk.compression!r}")
+    """The uncompressed records of a chunk; ValueError if they do not decompress or fail the CRC."""
+    try:
+        if chunk.compression == "zstd":
+            records = zstandard.decompress(chunk.data, chunk.uncompressed_size)
+        elif chunk.compression == "lz4":
+            records = lz4.frame.decompress(chunk.data)
+        elif chunk.compression == "":
+            records = chunk.data
+        else:
+            raise ValueError(f"unsupported chunk compression {chunk.compression!r}")
+    except (zstandard.ZstdError, RuntimeError) as e:  # what the two decompressors raise
+        raise ValueError(f"{chunk.compression} chunk does not decompress: {e}") from e
     if chunk.uncompressed_crc != 0 and zlib.crc32(records) != chunk.uncompressed_crc:
         raise ValueError("chunk CRC mismatch")
     return records
@@ -91,7 +94,7 @@ def chunk_messages(records: bytes, topics: Mapping[int, str]) -> list[RecordedMe
     """The Message records among a chunk's ``records``, sorted by log time (ties in file order).
 
     Other records are skipped. A record running past the end raises ValueError (``struct.error``
-    is one), a message on a channel missing from ``topics`` KeyError.
+    if its opcode and length are cut), a message on a channel missing from ``topics`` KeyError.
     """
     messages = []
     append = messages.append

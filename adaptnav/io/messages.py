@@ -285,11 +285,12 @@ _as_float = float.__float__  # raises TypeError unless handed a float
 def _loads(data: bytes | str) -> Any:
     """``json.loads(data)``, with its errors; quicker when ``data`` is bytes holding one JSON object.
 
-    Bytes that start with ``{`` and no NUL are what ``json.loads`` decodes as UTF-8 (with
-    ``surrogatepass``); when the object is all there is, its scanner's result is the answer. Anything
-    else (leading or trailing whitespace, other types, malformed text) goes through ``json.loads``.
+    ``json.loads`` decodes bytes that start with ``{`` as UTF-8 (with ``surrogatepass``) unless a
+    NUL follows, which no UTF-8 JSON text has there; when the object scanned from the start is all
+    there is, it is the answer. Anything else (leading or trailing whitespace, other types,
+    malformed text, the NUL) goes through ``json.loads``.
     """
-    if type(data) is bytes and data[:1] == b"{" and data[1:2] != b"\x00":
+    if type(data) is bytes and data[:1] == b"{":
         try:
             text = data.decode("utf-8", "surrogatepass")
             obj, end = _scan_json(text, 0)

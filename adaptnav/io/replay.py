@@ -36,7 +36,7 @@ from adaptnav.io.mcap_io import (
 from adaptnav.io.messages import (
     NAME_PATTERN,
     Rejection,
-    TopicParts,
+    encode_estimate,
     encode_output,
     parse_command,
     parse_sample,
@@ -44,7 +44,7 @@ from adaptnav.io.messages import (
     topic,
 )
 from adaptnav.io.progress import track
-from adaptnav.types import Output
+from adaptnav.types import Estimate, Event, Output, ParamReport
 
 
 @dataclass
@@ -72,42 +72,55 @@ class ReplayStats:
 
 @dataclass(frozen=True, slots=True)
 class _Route:
-    """Where one input topic goes: its vehicle and sensor, or why it cannot be used."""
+    """Where one input topic goes: its vehicle and sensor, or why its samples cannot be used."""
 
-    parts: TopicParts
-    bad_name: str | None = None
+    prefix: str
+    vehicle: str
+    sensor: str | None
+    """The sensor of a sensor topic; None for a command topic or a badly named sensor."""
+    is_sensor: bool
+    bad_name: str | None
+    """Why the sensor topic's name is unusable, if it is."""
+    topics: dict[type, str]
+    """Output topic per output type for the route's vehicle."""
 
 
 def _route(key: str) -> _Route | None:
     """The route of an input topic, or None if replay ignores it."""
     parts = parse_topic(key)
     if parts is not None:
-        return _Route(parts) if parts.kind in ("sensor", "command") else None
-    # A sensor topic of a valid vehicle but with an invalid sensor name: reject its samples.
-    segments = key.split("/")
-    if len(segments) >= 4 and segments[-2] == "sensor":
-        prefix, vehicle = "/".join(segments[:-3]), segments[-3]
-        if parse_topic(f"{prefix}/{vehicle}/event") is not None:
-            reason = f"sensor name {segments[-1]!r} does not match {NAME_PATTERN}"
-            return _Route(TopicParts(prefix, vehicle, "sensor", None), reason)
-    return None
+        if parts.kind not in ("sensor", "command"):
+            return None
+        prefix, vehicle, sensor, is_sensor, bad_name = (parts.prefix, parts.vehicle, parts.sensor,
+                                                        parts.kind == "sensor", None)
+    else:
+        # A sensor topic of a valid vehicle but with an invalid sensor name: reject its samples.
+        segments = key.split("/")
+        if len(segments) < 4 or segments[-2] != "sensor":
+            return None
+        prefix, vehicle, sensor, is_sensor = "/".join(segments[:-3]), segments[-3], None, True
+        if parse_topic(f"{prefix}/{vehicle}/event") is None:
+            return None
+        bad_name = f"sensor name {segments[-1]!r} does not match {NAME_PATTERN}"
+    return _Route(prefix, vehicle, sensor, is_sensor, bad_name, _output_topics(prefix, vehicle))
 
 
-def _feed(engine: Engine, route: _Route, data: bytes) -> list[Output]:
-    """The engine's outputs for one input message on ``route``."""
-    vehicle, kind, sensor = route.parts.vehicle, route.parts.kind, route.parts.sensor
-    if kind == "sensor":
-        sample = parse_sample(data)
-        if route.bad_name is not None:
-            return engine.reject(vehicle, None, sample.t, route.bad_name)
-        if type(sample) is Rejection:
-            return engine.reject(vehicle, sensor, sample.t, sample.reason)
-        assert sensor is not None
-        return engine.feed(vehicle, sensor, sample)
+def _output_topics(prefix: str, vehicle: str) -> dict[type, str]:
+    return {cls: topic(prefix, vehicle, kind) for cls, kind in _OUTPUT_KINDS.items()}
+
+
+_OUTPUT_KINDS = {Estimate: "estimate", ParamReport: "params", Event: "event"}
+
+
+def _command(engine: Engine, route: _Route, data: bytes) -> list[Output]:
+    """The engine's outputs for one message on a command topic."""
     command = parse_command(data)
     if type(command) is Rejection:
-        return engine.reject(vehicle, None, command.t, f"command: {command.reason}")
-    return engine.command(vehicle, command)
+        return engine.reject(route.vehicle, None, command.t, f"command: {command.reason}")
+    return engine.command(route.vehicle, command)
+
+
+_UNSEEN = object()
 
 
 def replay_messages(messages: Iterable[RecordedMessage], engine: Engine,
@@ -115,37 +128,57 @@ def replay_messages(messages: Iterable[RecordedMessage], engine: Engine,
     """Feed recorded messages to ``engine``; yield ``(topic, log_time_ns, payload)`` of every output.
 
     Outputs keep the engine's order and take the ``log_time`` of the input that caused them.
+    ``stats`` is brought up to date when the messages run out or raise.
     """
     stats = stats if stats is not None else ReplayStats()
     routes: dict[str, _Route | None] = {}
-    out_topics: dict[tuple[str, str, str], str] = {}
-    for key, log_time, _publish_time, data in messages:
-        stats.messages += 1
-        if key in routes:
-            route = routes[key]
-        else:
-            route = routes[key] = _route(key)
-        if route is None:
-            stats.ignored += 1
-            continue
-        if route.parts.kind == "sensor":
-            stats.samples += 1
-        else:
-            stats.commands += 1
-        for output in _feed(engine, route, data):
-            kind, payload = encode_output(output)
-            out_key = (route.parts.prefix, output.vehicle, kind)
-            out_topic = out_topics.get(out_key)
-            if out_topic is None:
-                out_topic = out_topics[out_key] = topic(*out_key)
-            if kind == "estimate":
-                stats.estimates += 1
-            elif kind == "params":
-                stats.params += 1
+    feed, reject = engine.feed, engine.reject
+    n_messages = samples = commands = ignored = rejected = estimates = params = events = 0
+    try:
+        for key, log_time, _publish_time, data in messages:
+            n_messages += 1
+            route = routes.get(key, _UNSEEN)
+            if route is _UNSEEN:
+                route = routes[key] = _route(key)
+            if route is None:
+                ignored += 1
+                continue
+            if route.is_sensor:
+                samples += 1
+                sample = parse_sample(data)
+                if route.bad_name is not None:
+                    outputs = reject(route.vehicle, None, sample.t, route.bad_name)
+                elif type(sample) is Rejection:
+                    outputs = reject(route.vehicle, route.sensor, sample.t, sample.reason)
+                else:
+                    outputs = feed(route.vehicle, route.sensor, sample)
             else:
-                stats.events += 1
-                stats.rejected += output.type == "input_rejected"
-            yield out_topic, log_time, payload
+                commands += 1
+                outputs = _command(engine, route, data)
+            for output in outputs:
+                cls = type(output)
+                if cls is Estimate:
+                    estimates += 1
+                    payload = encode_estimate(output)
+                else:
+                    payload = encode_output(output)[1]
+                    if cls is ParamReport:
+                        params += 1
+                    else:
+                        events += 1
+                        rejected += output.type == "input_rejected"
+                topics = (route.topics if output.vehicle == route.vehicle
+                          else _output_topics(route.prefix, output.vehicle))
+                yield topics[cls], log_time, payload
+    finally:
+        stats.messages += n_messages
+        stats.samples += samples
+        stats.commands += commands
+        stats.ignored += ignored
+        stats.rejected += rejected
+        stats.estimates += estimates
+        stats.params += params
+        stats.events += events
 
 
 def replay(input_path: str | os.PathLike[str], output_path: str | os.PathLike[str],
@@ -170,8 +203,9 @@ def replay(input_path: str | os.PathLike[str], output_path: str | os.PathLike[st
     try:
         with RecordingWriter(partial, axes=axes) as writer:
             try:
+                write = writer.write
                 for out_topic, log_time, payload in replay_messages(messages, engine, stats):
-                    writer.write(out_topic, payload, log_time, log_time)
+                    write(out_topic, payload, log_time, log_time)
             except RecordingError as e:
                 if stats.messages == 0:
                     raise

@@ -21,7 +21,12 @@ import numpy as np
 
 @dataclass(frozen=True, eq=False)
 class Measurement:
-    """How one sensor sees the state of one axis."""
+    """How one sensor sees the state of one axis.
+
+    ``sigma2`` is the white intensity of the sampled measurement noise (per-sample variance
+    sigma2/dt): the sensor's own for a point sensor, 0 for an integrated one (its noise lives in the
+    integrator state), and R_c in the continuous view of :meth:`StateSpaceModel.without_integrators`.
+    """
 
     sensor: str
     kind: str

@@ -15,12 +15,13 @@ time of data the book's steady state treats such constants in one of two ways (Â
   prior precision Lambda (1/C0^2 on the coordinate, 1/B^2 on each constant, 0 elsewhere because
   the priors of non-constant states are forgotten), the unobservable coordinates alpha have
   covariance (V^T Lambda V)^-1 and an output row h adds lim h e^{Ft} V Cov(alpha) V^T e^{F^T t} h^T.
-  For the position meter this is C0^2 B^2 / (C0^2 + B^2), the exact form of the book's
-  D_s0 = D_r + min(C0^2, B^2) (6.49)-(6.50) (B^2 when the start is diffuse, (6.63)); an error that
+  For the position meter this is C0^2 B^2 / (C0^2 + B^2), which the book rounds to min(C0^2, B^2)
+  in D_s0 = D_r + min(C0^2, B^2) (6.49)-(6.50) (B^2 when the start is diffuse, (6.63)); an error that
   grows without bound (a constant entering through an integrator that nothing observes) is infinite.
 
-The cross-correlation between the constant's error and the core filter's error is neglected, as in
-the book's sum D_r + min(C0^2, B^2): both are small compared with the larger of the two terms.
+Like the book's sum, this treats the observable combination (c0 + b) as known exactly and the
+constant's error as independent of the core filter's error (the smoothing error of c0 + b is
+neglected against C0^2 and B^2).
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adaptnav.synthesis.subspace import null_space, unobservable_subspace, zero_eigenspace_projector
+from adaptnav.synthesis.subspace import complement, null_space, unobservable_subspace, zero_eigenspace_projector
 from adaptnav.synthesis.system import ContinuousSystem
 
 _ZERO = 1e-8
@@ -78,27 +79,24 @@ def reduce_constants(system: ContinuousSystem) -> Reduction:
 
 def _unobservable_covariance(
     sys1: ContinuousSystem, N: np.ndarray, constants: tuple[str, ...]
-) -> tuple[np.ndarray, np.ndarray]:
-    """Covariance of the coordinates along N given everything observable, as an orthonormal basis of
-    those coordinates and the variance along each basis vector (inf where no prior bounds it)."""
-    k = N.shape[1]
-    known = []
-    precision = np.zeros(sys1.n)
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Covariance of the coordinates alpha along N given everything observable, as (B, C, U):
+    alpha = B beta + U gamma with Cov(beta) = C and gamma unbounded (no prior reaches it)."""
+    known, informed, precision = [], [], []
     for i, name in enumerate(sys1.states):
-        if name not in constants and name != "s":
-            continue
-        if sys1.diffuse[i]:
+        if (name not in constants and name != "s") or sys1.diffuse[i]:
             continue
         if sys1.P0[i] == 0.0:
             known.append(i)
         else:
-            precision[i] = 1.0 / sys1.P0[i]
-    Z = null_space(N[known], scale=1.0) if known else np.eye(k)
-    lam = Z.T @ (N.T * precision) @ N @ Z
-    w, U = np.linalg.eigh(0.5 * (lam + lam.T))
-    top = max(float(w.max(initial=0.0)), 1e-300)
-    inv = np.array([1.0 / x if x > 1e-12 * top else math.inf for x in w])
-    return Z @ U, inv
+            informed.append(i)
+            precision.append(1.0 / sys1.P0[i])
+    Z = null_space(N[known], scale=1.0) if known else np.eye(N.shape[1])  # alpha in span(Z)
+    M = N[informed] @ Z
+    U = Z @ null_space(M, scale=1.0)
+    B = Z @ complement(null_space(M, scale=1.0), Z.shape[1])
+    lam = B.T @ (N[informed].T * np.array(precision)) @ N[informed] @ B
+    return B, np.linalg.inv(0.5 * (lam + lam.T)), U
 
 
 def _limit_rows(F: np.ndarray, N: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -108,7 +106,7 @@ def _limit_rows(F: np.ndarray, N: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _added_variance(
-    hN: np.ndarray, limit: tuple[np.ndarray, np.ndarray], cov: tuple[np.ndarray, np.ndarray]
+    hN: np.ndarray, limit: tuple[np.ndarray, np.ndarray], cov: tuple[np.ndarray, np.ndarray, np.ndarray]
 ) -> float:
     """lim_t h e^{F t} V Cov V^T e^{F^T t} h^T for an output row already expressed on N (hN = h V)."""
     if np.abs(hN).max(initial=0.0) < _ZERO:
@@ -117,13 +115,8 @@ def _added_variance(
     g = hN @ P0
     if np.abs(g @ FN).max(initial=0.0) > _ZERO * max(1.0, float(np.abs(FN).max(initial=0.0))):
         return math.inf
-    basis, inv = cov
-    c = g @ basis
-    total = 0.0
-    for ci, vi in zip(c, inv, strict=True):
-        if abs(ci) < _ZERO:
-            continue
-        if math.isinf(vi):
-            return math.inf
-        total += ci * ci * vi
-    return total
+    B, C, U = cov
+    if np.abs(g @ U).max(initial=0.0) > _ZERO:
+        return math.inf
+    gb = g @ B
+    return max(float(gb @ C @ gb), 0.0)

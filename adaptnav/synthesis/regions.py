@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from adaptnav.models.assembly import assemble
@@ -77,8 +77,7 @@ class StructureAnalysis:
 
     def drop_loss(self, sensor: str) -> Alternative | None:
         """The structure without ``sensor`` (None for a single sensor)."""
-        rest = tuple(s for s in self.sensors if s != sensor)
-        return next((a for a in self.alternatives if a.sensors == rest), None)
+        return _without(self.alternatives, self.sensors, sensor)
 
     @property
     def book_gap(self) -> float | None:
@@ -100,14 +99,15 @@ def analyze(motion: MotionParams, sensors: Mapping[str, SensorParams]) -> Struct
         ss = steady_state(model, subset)
         alts.append(Alternative(subset, ss.D_s, ss.D_v, _loss(ss.D_s, opt.D_s)))
     alts.sort(key=lambda a: (a.loss, a.D_v, len(a.sensors)))
-    used = tuple(
-        s for s in names
-        if len(names) == 1 or next(a for a in alts if a.sensors == tuple(x for x in names if x != s)).loss
-        > 1.0 + USED_LOSS
-    )
+    used = tuple(s for s in names if len(names) == 1 or _without(alts, names, s).loss > 1.0 + USED_LOSS)
     residual = invariance_residual(opt)
     book, uses = book_closed_form(motion, sensors)
     return StructureAnalysis(opt, book, uses, used, residual < INVARIANT_RESIDUAL, residual, tuple(alts))
+
+
+def _without(alts: Sequence[Alternative], names: tuple[str, ...], sensor: str) -> Alternative | None:
+    rest = tuple(s for s in names if s != sensor)
+    return next((a for a in alts if a.sensors == rest), None)
 
 
 def _subsets(names: tuple[str, ...]) -> list[tuple[str, ...]]:
@@ -140,8 +140,9 @@ def book_closed_form(
         return None, ()
     by_kind: dict[str, list[tuple[str, SensorParams]]] = {}
     for name, p in sorted(sensors.items()):
-        kind = "gyro" if p.kind == "acceleration" and p.gyro is not None else (
-            "astro" if p.kind == "acceleration" else p.kind)
+        kind = p.kind
+        if p.kind == "acceleration":  # the book's inertial channels need Omega > 0 (2.72)
+            kind = "level" if p.Omega == 0.0 else "gyro" if p.gyro is not None else "astro"
         by_kind.setdefault(kind, []).append((name, p))
     kinds = tuple(sorted(k for k, v in by_kind.items() for _ in v))
     result = _dispatch(motion, kinds, by_kind)
@@ -160,7 +161,7 @@ def _dispatch(
         return cf.position_meter(C2, beta, p.sigma2, p.B2, p.gamma, m.var_c0), {"position": n}
     if kinds == ("velocity",):
         (n, p), = by["velocity"]
-        return cf.velocity_meter(C2, beta, p.sigma2, p.B2 if p.gamma == 0.0 else 0.0), {"velocity": n}
+        return cf.velocity_meter(C2, beta, p.sigma2, p.B2), {"velocity": n}
     if kinds == ("astro",):
         (n, p), = by["astro"]
         return cf.astro_inertial(C2, beta, p.sigma2, p.Omega), {"astro": n}
@@ -178,6 +179,9 @@ def _dispatch(
         if g is None or g.B2 <= 0.0:
             return None
         return cf.position_gyro(C2, beta, p1.sigma2, g.B2, g.gamma, p4.Omega), {"position": n1, "astro": n4}
+    if kinds == ("level", "position"):
+        (n1, p1), (n3, p3) = by["position"][0], by["level"][0]
+        return cf.position_accelerometer(C2, beta, p1.sigma2, p3.sigma2), {"position": n1, "accelerometer": n3}
     if kinds == ("astro", "velocity"):
         (n2, p2), (n3, p3) = by["velocity"][0], by["astro"][0]
         return cf.astro_velocity(C2, beta, p2.sigma2, p3.sigma2, p3.Omega), {"velocity": n2, "astro": n3}

@@ -1,10 +1,11 @@
 """``adaptnav design``: the steady-state synthesis report for a sensor set.
 
-Sensors come from a scenario (the first vehicle's sensors and motion) or from ``--sensor`` flags
-(see :mod:`.spec`); the report prints the parameters, the optimal steady-state filter (gains,
-variances, poles, time constant), its transfer-function summary, the book's closed form for the
-set with its condition and its distance from the Riccati value, the optimal structure and the loss
-of every alternative, and a criticality table.
+Sensors come from a scenario (the first vehicle's sensors and motion; ``--motion`` overrides some
+motion parameters) or from ``--sensor`` flags (see :mod:`.spec`). The report prints the
+parameters, the optimal steady-state filter (gains, variances, poles, time constant), its
+transfer-function summary, the book's closed form for the set with its condition and its distance
+from the Riccati value, the optimal structure and the loss of every alternative, and a criticality
+table.
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ def _inputs(args: argparse.Namespace) -> tuple[MotionParams, dict[str, SensorPar
         from adaptnav.sim import load_scenario
 
         vehicle = load_scenario(args.scenario).vehicles[0]
-        motion = parse_motion(args.motion) if args.motion else vehicle.motion
+        motion = parse_motion(args.motion, base=vehicle.motion)
         source = f"scenario {args.scenario}, vehicle {vehicle.name}"
         return motion, {s.name: s.params for s in vehicle.sensors}, source
     if not args.sensor:

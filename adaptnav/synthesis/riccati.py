@@ -11,10 +11,12 @@ book's characteristic equations ((6.14), (8.39), (9.28 corrected), (10.5 correct
 speed of response is T = 1 / min |Re pole| (3.139).
 
 Random constants are handled first (:mod:`.reduction`). What remains may still have unobservable
-integrators (position under dead reckoning, (8.21)-(8.23)): the CARE is then solved on the
-observable quotient, the cross-covariance of the unobservable part follows from a Sylvester equation
-(so its gains, e.g. the position path of (8.21), are defined), and its variance is reported as
-unbounded, with the linear growth rate when it is a pure integration (8.22).
+modes that do not decay (position under dead reckoning, (8.21)-(8.23)): the CARE is then solved on
+the quotient by them (detectable: any other unobservable mode decays), the cross-covariance of the
+unobservable part follows from a Sylvester equation (so its gains, e.g. the position path of (8.21),
+are defined), and its variance is reported as unbounded, with the linear growth rate when it is a
+pure integration (8.22). Both Riccati solutions are polished by Newton steps and checked to be
+stabilising.
 
 Sampled: periodic samples of step T from the exact (Van Loan) discretisation and the DARE, the
 steady state of a discrete Kalman filter, e.g. the exact-sample predictor (11.13)-(11.15).
@@ -41,7 +43,13 @@ from adaptnav.models.assembly import assemble
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.models.statespace import StateSpaceModel
 from adaptnav.synthesis.reduction import Reduction, reduce_constants
-from adaptnav.synthesis.subspace import complement, decaying, touches, unobservable_subspace
+from adaptnav.synthesis.subspace import (
+    complement,
+    decaying,
+    non_decaying_part,
+    touches,
+    unobservable_subspace,
+)
 from adaptnav.synthesis.system import ContinuousSystem, continuous_system
 
 _POLISH = 2
@@ -112,14 +120,6 @@ class SteadyState:
         if not math.isinf(self.variance(self.system.position)) or math.isinf(self.constants.constant_s):
             return None
         return self.growth_rate(self.system.position)
-
-    @property
-    def rms_s(self) -> float:
-        return math.sqrt(self.D_s)
-
-    @property
-    def rms_v(self) -> float:
-        return math.sqrt(self.D_v)
 
     @property
     def time_constant(self) -> float:
@@ -244,10 +244,10 @@ def discrete_steady_state(
 
 
 def _marginal_unobservable(F: np.ndarray, H: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """(W, N): bases of the observable quotient and of the unobservable subspace, when the latter has
-    modes that do not decay; None when (F, H) is detectable."""
-    N = unobservable_subspace(F, H)
-    if N.shape[1] == 0 or decaying(N.T @ F @ N, max(1.0, float(np.linalg.norm(F, 2)))):
+    """(W, N): N spans the unobservable directions that do not decay (an F-invariant subspace), W its
+    orthogonal complement, on which the quotient system is detectable; None when (F, H) is."""
+    N = non_decaying_part(F, unobservable_subspace(F, H), max(1.0, float(np.linalg.norm(F, 2))))
+    if N.shape[1] == 0:
         return None
     return complement(N, F.shape[0]), N
 

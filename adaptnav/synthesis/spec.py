@@ -52,10 +52,12 @@ def _validated(
         raise ValueError(f"{what}: {where}: {err['msg']}") from None
 
 
-def parse_motion(text: str) -> MotionParams:
-    """MotionParams from ``k=v,...`` (empty: the book's aircraft defaults)."""
+def parse_motion(text: str, base: MotionParams | None = None) -> MotionParams:
+    """MotionParams from ``k=v,...`` over ``base`` (default: the book's aircraft, C = 10 m/s,
+    beta = 1e-3 1/s)."""
     data = {k: _value(k, v, "--motion") for k, v in _pairs(text, "--motion").items()}
-    return _validated(MotionParams, data, "--motion")  # type: ignore[return-value]
+    start = base.model_dump() if base is not None else {}
+    return _validated(MotionParams, {**start, **data}, "--motion")  # type: ignore[return-value]
 
 
 def parse_sensor(text: str) -> tuple[str | None, SensorParams]:

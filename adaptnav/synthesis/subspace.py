@@ -68,6 +68,16 @@ def decaying(A: np.ndarray, scale: float) -> bool:
     return bool((np.linalg.eigvals(A).real < -ZERO_EIG_TOL * scale).all())
 
 
+def non_decaying_part(F: np.ndarray, V: np.ndarray, scale: float) -> np.ndarray:
+    """Orthonormal basis of the part of an F-invariant subspace span(V) (orthonormal columns) where
+    F does not decay: the invariant subspace of V^T F V for eigenvalues with Re >= -ZERO_EIG_TOL * scale."""
+    if V.shape[1] == 0:
+        return V
+    threshold = -ZERO_EIG_TOL * scale
+    _, Z, k = schur(V.T @ F @ V, output="real", sort=lambda re, im: re >= threshold)
+    return V @ Z[:, :k]
+
+
 def zero_eigenspace_projector(A: np.ndarray, scale: float = 1.0, tol: float = ZERO_EIG_TOL) -> np.ndarray:
     """Spectral projector onto the generalised eigenspace of the (near-)zero eigenvalues of a small
     square matrix, along the other generalised eigenspaces; |lambda| <= tol * scale counts as zero

@@ -24,7 +24,6 @@ from typing import Literal
 
 import numpy as np
 from scipy.optimize import brentq
-from scipy.signal import ss2tf
 
 from adaptnav.synthesis.riccati import SteadyState
 from adaptnav.synthesis.subspace import complement, controllable_subspace, unobservable_subspace
@@ -52,10 +51,6 @@ class TransferFunction:
     @property
     def poles(self) -> np.ndarray:
         return np.roots(self.den)
-
-    @property
-    def zeros(self) -> np.ndarray:
-        return np.roots(self.num)
 
     @property
     def dc_gain(self) -> float:
@@ -184,8 +179,10 @@ def _minimal_tf(A: np.ndarray, b: np.ndarray, h: np.ndarray) -> TransferFunction
     if W.shape[1] == 0:
         return TransferFunction(np.zeros(1), np.ones(1))
     Am, bm, hm = W.T @ Ac @ W, W.T @ bc, hc @ W
-    num, den = ss2tf(Am, bm[:, None], hm[None, :], np.zeros((1, 1)))
-    return TransferFunction(_trim(num[0]), np.asarray(den, dtype=float))
+    # h (sI - A)^-1 b = [det(sI - A + b h) - det(sI - A)] / det(sI - A)
+    den = np.real(np.poly(Am))
+    num = np.real(np.poly(Am - np.outer(bm, hm))) - den
+    return TransferFunction(_trim(num[1:]), den)
 
 
 def _trim(c: np.ndarray) -> np.ndarray:

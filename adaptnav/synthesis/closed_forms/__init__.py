@@ -2,7 +2,7 @@
 
 Grouped by chapter: single sensors (ch. 3, 6-8), sensor pairs by region (ch. 9-10), memory mode
 (ch. 5), initial segments (§6.2, §9.2), sampled data (§11.2) and criticality (§6.5, §12.4).
-Corrections follow theory/ (the errata tables of each digest) and are named in each result's
+Corrections follow the errata tables of theory/ and are named in each result's
 ``corrected`` field.
 """
 
@@ -19,6 +19,7 @@ from adaptnav.synthesis.closed_forms.mistuning import (
 from adaptnav.synthesis.closed_forms.pairs import (
     PositionVelocityOptimum,
     astro_velocity,
+    position_accelerometer,
     position_astro,
     position_gyro,
     position_velocity,
@@ -61,6 +62,7 @@ __all__ = [
     "memory_known_initial",
     "mistuning_band",
     "mistuning_ratio",
+    "position_accelerometer",
     "position_astro",
     "position_gyro",
     "position_initial_segment",

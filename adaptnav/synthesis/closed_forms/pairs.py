@@ -108,6 +108,23 @@ def position_velocity_optimum(
     )
 
 
+def position_accelerometer(C2: float, beta: float, sigma2_1: float, sigma2_3: float) -> ClosedForm:
+    """Position meter + accelerometer on a level (Schuler-tuned, Omega = 0) platform, §4.3 case (b):
+    the reduced accelerometer noise sigma_3^2/omega^4 lies below the signal 2 beta C^2/omega^4, so the
+    system is invariant and uses both meters (4.44)-(4.45): K_1 = (2 rho s + 2 rho^2)/D,
+    K_3 = 1/D (corrected), D = s^2 + 2 rho s + 2 rho^2, rho = (2 sigma_1)^(-1/2) sigma_3^(1/2),
+    D_0 = sqrt(2) sigma_3^(1/2) sigma_1^(3/2)."""
+    require_positive(C2=C2, beta=beta, sigma2_1=sigma2_1, sigma2_3=sigma2_3)
+    s1, s3 = math.sqrt(sigma2_1), math.sqrt(sigma2_3)
+    rho = math.sqrt(s3 / (2.0 * s1))
+    return ClosedForm(
+        name="position + level accelerometer", equations="(4.44)-(4.45)", D_s=math.sqrt(2.0 * s3) * s1**1.5,
+        T=1.0 / rho, condition="sigma_3^2 < 2 beta C^2 (accelerometer noise below the signal's acceleration)",
+        valid=sigma2_3 < 2.0 * beta * C2, corrected="(4.45): K_3 numerator i -> 1",
+        uses=("position", "accelerometer"), invariant=True, values={"rho": rho},
+    )
+
+
 def position_astro(C2: float, beta: float, sigma2_1: float, sigma2_3: float,
                    Omega: float = SCHULER_OMEGA) -> ClosedForm:
     """Position meter + astro-inertial accelerometer (10.1)-(10.21), beta < Omega; boundaries

@@ -30,10 +30,6 @@ class ClosedForm:
     values: Mapping[str, float] = field(default_factory=dict)
     """Auxiliary quantities (rho, nu, omega_0, kernel coefficients, ...)."""
 
-    @property
-    def rms_s(self) -> float:
-        return math.sqrt(self.D_s)
-
 
 def require_positive(**values: float) -> None:
     """Raise ValueError unless every value is a finite number > 0."""

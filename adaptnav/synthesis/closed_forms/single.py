@@ -115,12 +115,13 @@ def position_meter_acceleration(A2: float, alpha: float, sigma2: float, B2: floa
     )
 
 
-def velocity_meter(C2: float, beta: float, sigma2: float, B2: float = 0.0, var_c0: float = 0.0) -> ClosedForm:
+def velocity_meter(C2: float, beta: float, sigma2: float, B2: float = 0.0) -> ClosedForm:
     """Velocity meter, steady state (8.21)-(8.24): rho = sqrt(beta^2 + 2 beta C^2/sigma^2),
     D_v0 = sigma^2 (rho - beta) + B^2 (exact; ~ (2 beta)^(1/2) C sigma + B^2); the position is
-    dead reckoning, D_s(t) = sigma^2 (rho^2 - beta^2)/rho^2 t + C0^2 + B^2 t^2 grows without bound."""
+    dead reckoning, D_s(t) = sigma^2 (rho^2 - beta^2)/rho^2 t + C0^2 + B^2 t^2 grows without bound
+    (``slope`` is the first coefficient, see :func:`dead_reckoning`)."""
     require_positive(C2=C2, beta=beta, sigma2=sigma2)
-    require_nonnegative(B2=B2, var_c0=var_c0)
+    require_nonnegative(B2=B2)
     rho = math.sqrt(beta**2 + 2.0 * beta * C2 / sigma2)
     return ClosedForm(
         name="velocity meter", equations="(8.13)-(8.24)",
