@@ -35,8 +35,9 @@ class Track:
     def after(self, t0: float) -> Track:
         """The part of the track from time ``t0`` on."""
         k = self.t >= t0
+        modes = [m for m, keep in zip(self.modes, k, strict=True) if keep]
         return Track(self.t[k], self.position[k], self.velocity[k], self.var_position[k], self.var_velocity[k],
-                     self.true_position[k], self.true_velocity[k], [m for m, keep in zip(self.modes, k, strict=True) if keep])
+                     self.true_position[k], self.true_velocity[k], modes)
 
 
 Feed = Callable[[str, str, SensorSample], list[Output]]
