@@ -9,11 +9,16 @@ from __future__ import annotations
 import numpy as np
 
 from adaptnav.config import EngineConfig
-from adaptnav.filters.kalman import ContinuousDiscreteKF
+from adaptnav.filters.kalman import ContinuousDiscreteKF, UpdateResult
 from adaptnav.models.assembly import assemble
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.structure.presence import SensorTrack
 from adaptnav.types import Estimate, Event, Output, ParamReport, ParamValue, SensorSample
+
+GATE_PERSISTENCE = 3
+"""After this many samples of one sensor in a row beyond the gate, the gate is suspended for it."""
+GATE_REARM = 20
+"""After this many of its samples in a row within the gate, a suspended gate is armed again."""
 
 
 class VehicleEstimator:
@@ -110,21 +115,47 @@ class VehicleEstimator:
             m = f.model.measurements[sensor]
             interval = track.interval(t)
             usable = interval is not None and interval > 0.0
+            # An isolated outlier is left out; innovations that stay beyond the gate mean the model
+            # (or the sensor) is wrong, and the filter must follow the data rather than drift away.
+            use_gate = None if track.gate_suspended else gate
             res = None
             if m.integrator is not None:
                 if usable:
-                    res = f.update(m.h, np.asarray(sample.value) * interval, 0.0, gate)
+                    res = f.update(m.h, np.asarray(sample.value) * interval, 0.0, use_gate)
                 f.reset_state(m.integrator)
             elif usable:
-                res = f.update(m.h, np.asarray(sample.value), m.sigma2 / interval, gate)
-            if res is not None and not res.applied and res.variance > 0.0:
-                events.append(Event(self.name, t, "alarm", sensor,
-                                    f"innovation {res.normalized:+.1f} sigma, sample not used"))
+                res = f.update(m.h, np.asarray(sample.value), m.sigma2 / interval, use_gate)
+            if res is not None and gate is not None and not res.diffuse:
+                events += self._follow_gate(track, res, gate, t)
         track.accept(t)
         outputs: list[Output] = [self.estimate(t), *events]
         if self._next_params_t is None or sample.t >= self._next_params_t:
             outputs.append(self.param_report(sample.t))
         return outputs
+
+    def _follow_gate(self, track: SensorTrack, res: UpdateResult, gate: float, t: float) -> list[Output]:
+        """Count a sensor's samples beyond the gate: report an outlier; suspend the gate for a sensor
+        whose innovations stay beyond it, and re-arm it once they fit again for a while."""
+        if res.variance <= 0.0:
+            return []
+        fits = abs(res.normalized) <= gate
+        if track.gate_suspended:
+            track.fits_in_row = track.fits_in_row + 1 if fits else 0
+            if track.fits_in_row < GATE_REARM:
+                return []
+            track.gate_suspended, track.gated_in_row = False, 0
+            return [Event(self.name, t, "recovered", track.name, f"innovations fit again: outliers beyond {gate:g} "
+                          "sigma are left out again")]
+        if fits:
+            track.gated_in_row = 0
+            return []
+        track.gated_in_row += 1
+        detail = f"innovation {res.normalized:+.1f} sigma, sample not used"
+        if track.gated_in_row >= GATE_PERSISTENCE:
+            track.gate_suspended, track.fits_in_row = True, 0
+            detail += (f"; {GATE_PERSISTENCE} in a row beyond {gate:g} sigma: the sensor or its parameters are "
+                       "wrong, its samples are used whatever their innovation until they fit again")
+        return [Event(self.name, t, "alarm", track.name, detail)]
 
     def restart(self, t: float, why: str) -> Event:
         """Start the filter again from the priors (the sensors and their bookkeeping stay)."""

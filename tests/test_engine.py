@@ -179,3 +179,16 @@ def test_an_absurd_time_jump_restarts_the_vehicle_instead_of_publishing_nonsense
     (est,) = _estimates(out)
     assert any("restarted" in ev.detail for ev in _events(out, "structure"))
     assert est.mode == "initializing" and est.var_position[0] > 1e6  # the sample after the gap is not used
+
+
+def test_innovations_that_stay_beyond_the_gate_are_followed_not_ignored():
+    """Priors 10x too optimistic in sigma: the gate must not lock the filter out of its only sensor."""
+    e = Engine(EngineConfig(sensors={"p": SensorParams(kind="position", sigma2=1.0)}, gate_sigma=5.0))
+    rng = np.random.default_rng(5)
+    alarms = []
+    for k in range(400):
+        out = e.feed("v1", "p", SensorSample(float(k), "position", (rng.normal(0.0, 10.0),)))
+        alarms += _events(out, "alarm")
+    (est,) = _estimates(out)
+    assert abs(est.position[0]) < 40.0
+    assert 1 <= len(alarms) <= 6 and any("in a row" in a.detail for a in alarms)

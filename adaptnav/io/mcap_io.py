@@ -122,7 +122,7 @@ class RecordingWriter:
             channel_id = self._channel(topic)
         if log_time_ns < 0 or publish_time_ns < 0:
             raise ValueError(f"negative time on {topic}: MCAP times are unsigned nanoseconds")
-        self._writer.add_message(channel_id, log_time=log_time_ns, data=data, publish_time=publish_time_ns)
+        self._writer.add_message(channel_id, log_time_ns, data, publish_time_ns)
 
     def close(self) -> None:
         """Write the metadata and the summary, and close the file (idempotent)."""

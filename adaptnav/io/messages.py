@@ -1,11 +1,12 @@
 """The wire-v1 messages: JSON models, fast parsers and encoders, key expressions.
 
 Every payload on the wire and in recordings is one JSON object (shared spec ``wire-v1.md``).
-The pydantic models below are the single statement of what is well-formed: they supply the
-JSON Schema stored with each MCAP channel, and the hot-path parsers :func:`parse_sample` and
-:func:`parse_command` run them (parsing and validating in pydantic's Rust core costs about as
-much as a bare ``json.loads``) and turn the first violation into a short :class:`Rejection`
-reason instead of raising.
+The pydantic models below state what is well-formed: they supply the JSON Schema stored with
+each MCAP channel and validate commands and every encoded output but the Estimate. The two
+payloads of the replay hot path are handled by hand: :func:`parse_sample` accepts exactly what
+the contract's checker calls well-formed, and :func:`encode_estimate` writes the bytes the JSON
+encoder would. Parsers turn the first violation into a short :class:`Rejection` reason instead
+of raising.
 
 The engine's dataclasses (:mod:`adaptnav.types`) carry a ``vehicle``; on the wire the vehicle is
 part of the key expression, never of the payload. Encoders write compact JSON with a fixed field

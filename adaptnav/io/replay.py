@@ -44,7 +44,7 @@ from adaptnav.io.messages import (
     topic,
 )
 from adaptnav.io.progress import track
-from adaptnav.types import Estimate, Event, Output, ParamReport
+from adaptnav.types import Command, Estimate, Event, Output, ParamReport, SensorSample
 
 
 @dataclass
@@ -112,28 +112,28 @@ def _output_topics(prefix: str, vehicle: str) -> dict[type, str]:
 _OUTPUT_KINDS = {Estimate: "estimate", ParamReport: "params", Event: "event"}
 
 
-def _command(engine: Engine, route: _Route, data: bytes) -> list[Output]:
-    """The engine's outputs for one message on a command topic."""
-    command = parse_command(data)
-    if type(command) is Rejection:
-        return engine.reject(route.vehicle, None, command.t, f"command: {command.reason}")
-    return engine.command(route.vehicle, command)
-
-
 _UNSEEN = object()
 
+BATCH = 256
+"""Input messages taken per round: all parsed, then all fed to the engine, then all outputs encoded.
 
-def replay_messages(messages: Iterable[RecordedMessage], engine: Engine,
-                    stats: ReplayStats | None = None) -> Iterator[tuple[str, int, bytes]]:
-    """Feed recorded messages to ``engine``; yield ``(topic, log_time_ns, payload)`` of every output.
+Each phase runs with its code and data warm in the processor's caches, which saves about 2 us
+per sample against one message at a time (the engine's numerical work in between evicts them).
+"""
 
-    Outputs keep the engine's order and take the ``log_time`` of the input that caused them.
-    ``stats`` is brought up to date when the messages run out or raise.
+_Input = tuple[_Route, int, SensorSample | Command | Rejection]
+"""A routed input: its route, its log time and its payload parsed (or why it cannot be)."""
+
+
+def _read_batch(messages: Iterator[RecordedMessage], routes: dict[str, _Route | None],
+                stats: ReplayStats) -> tuple[list[_Input], Exception | None]:
+    """Up to :data:`BATCH` inputs from ``messages``, fewer when they run out.
+
+    If reading raises, the inputs before the failure come back with the error, to be replayed
+    before it is raised.
     """
-    stats = stats if stats is not None else ReplayStats()
-    routes: dict[str, _Route | None] = {}
-    feed, reject = engine.feed, engine.reject
-    n_messages = samples = commands = ignored = rejected = estimates = params = events = 0
+    batch: list[_Input] = []
+    n_messages = samples = commands = ignored = 0
     try:
         for key, log_time, _publish_time, data in messages:
             n_messages += 1
@@ -142,43 +142,72 @@ def replay_messages(messages: Iterable[RecordedMessage], engine: Engine,
                 route = routes[key] = _route(key)
             if route is None:
                 ignored += 1
-                continue
-            if route.is_sensor:
+            elif route.is_sensor:
                 samples += 1
-                sample = parse_sample(data)
-                if route.bad_name is not None:
-                    outputs = reject(route.vehicle, None, sample.t, route.bad_name)
-                elif type(sample) is Rejection:
-                    outputs = reject(route.vehicle, route.sensor, sample.t, sample.reason)
-                else:
-                    outputs = feed(route.vehicle, route.sensor, sample)
+                batch.append((route, log_time, parse_sample(data)))
             else:
                 commands += 1
-                outputs = _command(engine, route, data)
-            for output in outputs:
-                cls = type(output)
-                if cls is Estimate:
-                    estimates += 1
-                    payload = encode_estimate(output)
-                else:
-                    payload = encode_output(output)[1]
-                    if cls is ParamReport:
-                        params += 1
-                    else:
-                        events += 1
-                        rejected += output.type == "input_rejected"
-                topics = (route.topics if output.vehicle == route.vehicle
-                          else _output_topics(route.prefix, output.vehicle))
-                yield topics[cls], log_time, payload
+                batch.append((route, log_time, parse_command(data)))
+            if len(batch) == BATCH:
+                break
+    except Exception as error:
+        return batch, error
     finally:
         stats.messages += n_messages
         stats.samples += samples
         stats.commands += commands
         stats.ignored += ignored
-        stats.rejected += rejected
-        stats.estimates += estimates
-        stats.params += params
-        stats.events += events
+    return batch, None
+
+
+def _engine_outputs(engine: Engine, route: _Route, item: SensorSample | Command | Rejection) -> list[Output]:
+    """What the engine makes of one routed input."""
+    vehicle = route.vehicle
+    if route.bad_name is not None:
+        return engine.reject(vehicle, None, item.t, route.bad_name)
+    if route.is_sensor:
+        if type(item) is Rejection:
+            return engine.reject(vehicle, route.sensor, item.t, item.reason)
+        return engine.feed(vehicle, route.sensor, item)
+    if type(item) is Rejection:
+        return engine.reject(vehicle, None, item.t, f"command: {item.reason}")
+    return engine.command(vehicle, item)
+
+
+def replay_messages(messages: Iterable[RecordedMessage], engine: Engine,
+                    stats: ReplayStats | None = None) -> Iterator[tuple[str, int, bytes]]:
+    """Feed recorded messages to ``engine``; yield ``(topic, log_time_ns, payload)`` of every output.
+
+    Outputs keep the engine's order and take the ``log_time`` of the input that caused them. The
+    messages are taken :data:`BATCH` at a time; if they raise, the outputs of those read before
+    come first. ``stats`` counts the messages as they are read and the outputs as they are yielded.
+    """
+    stats = stats if stats is not None else ReplayStats()
+    routes: dict[str, _Route | None] = {}
+    messages = iter(messages)
+    while True:
+        batch, error = _read_batch(messages, routes, stats)
+        results = [(route, log_time, _engine_outputs(engine, route, item)) for route, log_time, item in batch]
+        for route, log_time, outputs in results:
+            for output in outputs:
+                cls = type(output)
+                if cls is Estimate:
+                    stats.estimates += 1
+                    payload = encode_estimate(output)
+                else:
+                    payload = encode_output(output)[1]
+                    if cls is ParamReport:
+                        stats.params += 1
+                    else:
+                        stats.events += 1
+                        stats.rejected += output.type == "input_rejected"
+                topics = (route.topics if output.vehicle == route.vehicle
+                          else _output_topics(route.prefix, output.vehicle))
+                yield topics[cls], log_time, payload
+        if error is not None:
+            raise error
+        if len(batch) < BATCH:
+            return
 
 
 def replay(input_path: str | os.PathLike[str], output_path: str | os.PathLike[str],

@@ -26,6 +26,9 @@ class SensorTrack:
     alive: bool | None = None
     samples: int = 0
     unusable_reported: bool = False
+    gated_in_row: int = 0
+    gate_suspended: bool = False
+    fits_in_row: int = 0
 
     @property
     def kind(self) -> str:
