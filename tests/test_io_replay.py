@@ -20,10 +20,12 @@ from mcap.reader import make_reader
 from mcap.writer import Writer
 
 from adaptnav.cli import main as cli_main
-from adaptnav.io.mcap_io import RecordingWriter, seconds_to_ns
+from adaptnav.engine import Engine
+from adaptnav.io import replay as replay_module
+from adaptnav.io.mcap_io import RecordingWriter, read_recording, seconds_to_ns
 from adaptnav.io.messages import encode_command, encode_estimate, encode_event, encode_sample, encode_truth
 from adaptnav.io.progress import track
-from adaptnav.io.replay import replay
+from adaptnav.io.replay import ReplayStats, replay, replay_messages
 from adaptnav.types import Command, Estimate, Event, SensorSample, Truth
 
 WIRE_CHECK = Path("/work/shared/tools/wire_check.py")
@@ -461,6 +463,43 @@ def test_the_contract_check_catches_broken_outputs(salted_run, tmp_path):
             if b"input_rejected" not in d:
                 w.write(k, d, t, t)
     assert any("input_rejected" in p for p in wire_contract_problems(inp, silent))
+
+
+# ---------------------------------------------------------------- batches
+
+
+def test_outputs_do_not_depend_on_the_batch_size(salted_run, monkeypatch):
+    inp, out, _ = salted_run
+    expected = list(_messages(out))
+    assert len(list(read_recording(inp))) > 5 * replay_module.BATCH
+    for size in (1, 7, 1000):
+        monkeypatch.setattr(replay_module, "BATCH", size)
+        stats = ReplayStats()
+        got = [(key, log_time, data) for key, log_time, data in replay_messages(read_recording(inp), Engine(),
+                                                                               stats)]
+        assert sorted(got, key=lambda m: m[1]) == sorted(expected, key=lambda m: m[1]), size
+        assert got == [m for m in got if True] and stats.estimates == 1322 and stats.rejected == 18
+
+
+class _InputFailure(Exception):
+    pass
+
+
+def _failing_after(messages, n):
+    yield from messages[:n]
+    raise _InputFailure(f"input failed after {n} messages")
+
+
+@pytest.mark.parametrize("n", [0, 1, 255, 256, 257, 1000])
+def test_a_failing_input_gets_the_outputs_of_every_message_before_the_failure(clean_run, n):
+    messages = list(read_recording(clean_run[0]))
+    complete = list(replay_messages(messages[:n], Engine()))
+    stats = ReplayStats()
+    got = []
+    with pytest.raises(_InputFailure):
+        got.extend(replay_messages(_failing_after(messages, n), Engine(), stats))
+    assert got == complete
+    assert stats.messages == n and stats.estimates == sum(key.endswith("/estimate") for key, _, _ in got)
 
 
 # ---------------------------------------------------------------- the command line

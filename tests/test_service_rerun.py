@@ -77,10 +77,16 @@ def test_recording_and_blueprint_are_in_the_file(logged: tuple[Path, dict[str, l
     assert [b.application_id for b in reader.blueprints()] == ["adaptnav"]
 
 
+def _drawn(estimates: list[Estimate]) -> list[Estimate]:
+    """The estimates the logger draws: those whose coordinate is determined."""
+    return [e for e in estimates if e.mode != "initializing"]
+
+
 def test_row_counts(logged: tuple[Path, dict[str, list]]) -> None:
     path, run = logged
-    n_estimates = len(run["estimates"])
-    assert n_estimates == 2 * N_STEPS
+    assert len(run["estimates"]) == 2 * N_STEPS
+    n_estimates = len(_drawn(run["estimates"]))
+    assert 2 * N_STEPS - 5 < n_estimates < 2 * N_STEPS  # the first few, still initializing, are not drawn
     df = _frame(path, "/v1/**")
     for axis in ("along", "cross"):
         assert len(_rows(df, f"/v1/{axis}/position/estimate:Scalars:scalars")) == n_estimates
@@ -110,8 +116,8 @@ def test_band_brackets_the_estimate_by_two_predicted_sigmas(logged: tuple[Path, 
     assert np.all(lower < centre) and np.all(centre < upper)
     np.testing.assert_allclose(upper - centre, 2.0 * np.sqrt(variances), rtol=1e-12)
     np.testing.assert_allclose(centre - lower, 2.0 * np.sqrt(variances), rtol=1e-12)
-    np.testing.assert_array_equal(centre, [e.position[0] for e in run["estimates"]])
-    np.testing.assert_array_equal(variances, [e.var_position[0] for e in run["estimates"]])
+    np.testing.assert_array_equal(centre, [e.position[0] for e in _drawn(run["estimates"])])
+    np.testing.assert_array_equal(variances, [e.var_position[0] for e in _drawn(run["estimates"])])
 
 
 def test_sensor_time_keeps_nanoseconds(logged: tuple[Path, dict[str, list]]) -> None:
@@ -126,12 +132,12 @@ def test_sensor_time_keeps_nanoseconds(logged: tuple[Path, dict[str, list]]) -> 
 
 def test_batch_size_changes_nothing_but_the_chunking(tmp_path: Path) -> None:
     small, large = tmp_path / "small.rrd", tmp_path / "large.rrd"
-    _log_run(small, batch_rows=7)
+    run = _log_run(small, batch_rows=7)
     _log_run(large, batch_rows=100_000)
     column = "/v1/cross/position/estimate:Scalars:scalars"
     a = np.array(_rows(_frame(small, "/v1/cross/**"), column))
     b = np.array(_rows(_frame(large, "/v1/cross/**"), column))
-    assert a.shape == (2 * N_STEPS, 3)
+    assert a.shape == (len(_drawn(run["estimates"])), 3)
     np.testing.assert_array_equal(a, b)
     assert RrdReader(small).store().summary().count("/v1/cross/position/estimate rows=") > 10
 

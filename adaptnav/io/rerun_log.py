@@ -122,7 +122,12 @@ class RerunLogger:
         self._add(("sample", vehicle, sensor, sample.kind, len(sample.value)), sample.t, sample.value)
 
     def log_estimate(self, estimate: Estimate) -> None:
-        """Position and velocity with their 2-sigma bands, and the predicted error variances."""
+        """Position and velocity with their 2-sigma bands, and the predicted error variances.
+
+        Estimates of mode ``initializing`` are not drawn: their coordinate is not determined yet and
+        its placeholder variance would flatten every plot."""
+        if estimate.mode == "initializing":
+            return
         self._add(("estimate", estimate.vehicle, len(estimate.position)), estimate.t, estimate)
 
     def log_truth(self, vehicle: str, truth: Truth) -> None:
