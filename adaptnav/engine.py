@@ -151,6 +151,6 @@ def _check_sample(sample: SensorSample) -> str | None:
         return f"unknown kind {sample.kind!r}"
     if not sample.value:
         return "empty value"
-    if not all(math.isfinite(x) for x in sample.value):
-        return "non-finite value"
+    if not math.isfinite(sum(sample.value)) and not all(math.isfinite(x) for x in sample.value):
+        return "non-finite value"  # (the sum of finite numbers can only overflow, hence the second look)
     return None

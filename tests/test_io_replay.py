@@ -475,19 +475,17 @@ def test_outputs_do_not_depend_on_the_batch_size(salted_run, monkeypatch):
     for size in (1, 7, 1000):
         monkeypatch.setattr(replay_module, "BATCH", size)
         stats = ReplayStats()
-        got = [(key, log_time, data) for key, log_time, data in replay_messages(read_recording(inp), Engine(),
-                                                                               stats)]
-        assert sorted(got, key=lambda m: m[1]) == sorted(expected, key=lambda m: m[1]), size
-        assert got == [m for m in got if True] and stats.estimates == 1322 and stats.rejected == 18
+        assert list(replay_messages(read_recording(inp), Engine(), stats)) == expected, size
+        assert stats.estimates == 1322 and stats.rejected == 18
 
 
-class _InputFailure(Exception):
+class _InputFailedError(Exception):
     pass
 
 
 def _failing_after(messages, n):
     yield from messages[:n]
-    raise _InputFailure(f"input failed after {n} messages")
+    raise _InputFailedError(f"input failed after {n} messages")
 
 
 @pytest.mark.parametrize("n", [0, 1, 255, 256, 257, 1000])
@@ -496,7 +494,7 @@ def test_a_failing_input_gets_the_outputs_of_every_message_before_the_failure(cl
     complete = list(replay_messages(messages[:n], Engine()))
     stats = ReplayStats()
     got = []
-    with pytest.raises(_InputFailure):
+    with pytest.raises(_InputFailedError):
         got.extend(replay_messages(_failing_after(messages, n), Engine(), stats))
     assert got == complete
     assert stats.messages == n and stats.estimates == sum(key.endswith("/estimate") for key, _, _ in got)

@@ -105,14 +105,15 @@ def _route(key: str) -> _Route | None:
     return _Route(prefix, vehicle, sensor, is_sensor, bad_name, _output_topics(prefix, vehicle))
 
 
-def _output_topics(prefix: str, vehicle: str) -> dict[type, str]:
-    return {cls: topic(prefix, vehicle, kind) for cls, kind in _OUTPUT_KINDS.items()}
-
-
 _OUTPUT_KINDS = {Estimate: "estimate", ParamReport: "params", Event: "event"}
 
 
-_UNSEEN = object()
+def _output_topics(prefix: str, vehicle: str) -> dict[type, str]:
+    """The output topic of each output type of ``vehicle`` under ``prefix``."""
+    return {cls: topic(prefix, vehicle, kind) for cls, kind in _OUTPUT_KINDS.items()}
+
+
+_UNSEEN = object()  # a topic not routed yet
 
 BATCH = 256
 """Input messages taken per round: all parsed, then all fed to the engine, then all outputs encoded.
