@@ -38,7 +38,7 @@ from adaptnav.io.messages import (
 )
 from adaptnav.types import Command, Estimate, Event, ParamReport, ParamValue, SensorSample, Truth
 
-WIRE_CHECK = Path("/work/shared/tools/wire_check.py")
+WIRE_CHECK = Path(__file__).resolve().parents[2] / "shared" / "tools" / "wire_check.py"
 
 # ---------------------------------------------------------------- SensorSample parsing
 

@@ -9,13 +9,12 @@ import io
 import json
 import math
 import random
-import re
 import subprocess
 import sys
-from collections import Counter, defaultdict
-from pathlib import Path
+from collections import defaultdict
 
 import pytest
+from contract import REPO, WIRE_CHECK, _messages, wire_contract_problems
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
@@ -27,139 +26,6 @@ from adaptnav.io.messages import encode_command, encode_estimate, encode_event, 
 from adaptnav.io.progress import track
 from adaptnav.io.replay import ReplayStats, replay, replay_messages
 from adaptnav.types import Command, Estimate, Event, SensorSample, Truth
-
-WIRE_CHECK = Path("/work/shared/tools/wire_check.py")
-REPO = Path(__file__).resolve().parents[1]
-
-# ---------------------------------------------------------------- the contract, restated
-
-
-_NAME = r"[A-Za-z0-9_-]{1,64}"
-_SENSOR_TOPIC = re.compile(rf"(?P<prefix>.+)/(?P<vehicle>{_NAME})/sensor/(?P<sensor>[^/]*)")
-_OUTPUT_TOPIC = re.compile(rf"(?P<prefix>.+)/(?P<vehicle>{_NAME})/(?P<kind>estimate|params|event)")
-_REQUIRED = ("t", "seq", "position", "velocity", "var_position", "var_velocity", "sensors", "mode")
-_PER_AXIS = ("position", "velocity", "var_position", "var_velocity")
-
-
-def _finite_number(x):
-    try:
-        return type(x) in (int, float) and math.isfinite(x)
-    except OverflowError:  # an integer beyond float range
-        return False
-
-
-def _per_axis(x):
-    return x if isinstance(x, list) else [x]
-
-
-def _sample_t_and_axes(raw):
-    """``(t, axis count)`` of a well-formed wire-v1 SensorSample payload, or None.
-
-    Well-formed as the contract's checker reads it: ``t`` anything float() takes to a finite
-    number, a known kind, a value that is a finite number or a non-empty list of them (JSON
-    booleans count as numbers); the optional hints do not matter.
-    """
-    try:
-        m = json.loads(raw)
-    except ValueError:
-        return None
-    if not isinstance(m, dict) or not {"t", "kind", "value"} <= m.keys():
-        return None
-    try:
-        t = float(m["t"]) if not isinstance(m["t"], list | dict) else math.nan
-    except (TypeError, ValueError):
-        return None
-    value = _per_axis(m["value"])
-    ok = (math.isfinite(t) and m["kind"] in ("position", "velocity", "acceleration")
-          and len(value) > 0 and all(isinstance(x, int | float) and math.isfinite(x) for x in value))
-    return (t, len(value)) if ok else None
-
-
-def _strict_json(data):
-    """``json.loads`` refusing NaN and Infinity, which no wire-v1 output may hold."""
-    def refuse(constant):
-        raise ValueError(f"{constant} is not JSON")
-
-    return json.loads(data, parse_constant=refuse)
-
-
-def _messages(path):
-    with open(path, "rb") as f:
-        for _, channel, message in make_reader(f).iter_messages(log_time_order=True):
-            yield channel.topic, message.log_time, message.data
-
-
-def wire_contract_problems(input_path, output_path):
-    """Everything in ``output_path`` that breaks the offline replay contract for ``input_path``.
-
-    Each well-formed sample (per sensor topic, ``t`` strictly increasing; per vehicle, one axis
-    count) must have exactly one Estimate of its vehicle, under the same prefix, with the same
-    ``t`` and the sample's ``log_time``; every Estimate has all fields, one finite number per axis,
-    non-negative variances and an increasing ``seq``; every malformed sample (or sample on a
-    badly named sensor topic) gets an ``input_rejected`` event of its vehicle.
-    """
-    problems = []
-    expected = defaultdict(Counter)  # (prefix, vehicle) -> (t, log_time) counts
-    malformed = Counter()
-    axes = {}
-    last_t = {}
-    for key, log_time, data in _messages(input_path):
-        match = _SENSOR_TOPIC.fullmatch(key)
-        if match is None:
-            continue
-        vehicle = (match["prefix"], match["vehicle"])
-        parsed = _sample_t_and_axes(data) if re.fullmatch(_NAME, match["sensor"]) else None
-        if parsed is not None and parsed[0] > last_t.get(key, -math.inf) and axes.setdefault(
-                vehicle, parsed[1]) == parsed[1]:
-            last_t[key] = parsed[0]
-            expected[vehicle][(round(parsed[0], 9), log_time)] += 1
-        else:
-            malformed[vehicle] += 1
-    got = defaultdict(Counter)
-    rejected = Counter()
-    last_seq = {}
-    for key, log_time, data in _messages(output_path):
-        match = _OUTPUT_TOPIC.fullmatch(key)
-        if match is None:
-            problems.append(f"unexpected output topic {key}")
-            continue
-        vehicle = (match["prefix"], match["vehicle"])
-        try:
-            m = _strict_json(data)
-        except ValueError:
-            problems.append(f"{key}: not strict JSON: {data!r}")
-            continue
-        if match["kind"] == "event":
-            rejected[vehicle] += m.get("type") == "input_rejected"
-        if match["kind"] != "estimate":
-            continue
-        missing = [k for k in _REQUIRED if k not in m]
-        if missing:
-            problems.append(f"{key}: estimate at t={m.get('t')} lacks {missing}")
-            continue
-        for k in _PER_AXIS:
-            xs = m[k]
-            if (not isinstance(xs, list) or len(xs) != axes.get(vehicle, len(xs))
-                    or not all(_finite_number(x) for x in xs)):
-                problems.append(f"{key}: estimate at t={m['t']} has a bad {k}: {xs}")
-            elif k.startswith("var") and min(xs) < 0:
-                problems.append(f"{key}: negative {k} at t={m['t']}")
-        if not (type(m["seq"]) is int and m["seq"] > last_seq.get(vehicle, -1)):
-            problems.append(f"{key}: seq {m['seq']} at t={m['t']} does not increase")
-        last_seq[vehicle] = m["seq"]
-        got[vehicle][(round(float(m["t"]), 9), log_time)] += 1
-    for vehicle in expected.keys() | got.keys():
-        short = sum((expected[vehicle] - got[vehicle]).values())
-        extra = sum((got[vehicle] - expected[vehicle]).values())
-        if short:
-            problems.append(f"{vehicle}: {short} well-formed samples produced no estimate")
-        if extra:
-            problems.append(f"{vehicle}: {extra} estimates match no well-formed sample")
-    for vehicle, n in malformed.items():
-        if rejected[vehicle] < n:
-            problems.append(f"{vehicle}: {n} malformed samples but {rejected[vehicle]} input_rejected events")
-    return problems
-
 
 # ---------------------------------------------------------------- recordings
 
