@@ -2,13 +2,14 @@
 
 The engine consumes :class:`SensorSample` and :class:`Command` and produces :class:`Estimate`,
 :class:`ParamReport` and :class:`Event`. Their wire form (JSON, wire-v1) lives in
-:mod:`adaptnav.io.messages`; these plain frozen dataclasses keep the hot path cheap.
+:mod:`adaptnav.io.messages`. They are immutable named tuples: a value per message, and four times
+cheaper to create than frozen dataclasses, which matters at tens of thousands of samples a second.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, NamedTuple
 
 SensorKind = Literal["position", "velocity", "acceleration"]
 SENSOR_KINDS: tuple[str, ...] = ("position", "velocity", "acceleration")
@@ -25,8 +26,7 @@ EventType = Literal[
 ]
 
 
-@dataclass(frozen=True, slots=True)
-class SensorSample:
+class SensorSample(NamedTuple):
     """One measurement of one sensor: ``value`` holds one number per axis (wire-v1 SensorSample)."""
 
     t: float
@@ -36,8 +36,7 @@ class SensorSample:
     std: tuple[float, ...] | None = None
 
 
-@dataclass(frozen=True, slots=True)
-class Command:
+class Command(NamedTuple):
     """An announced change of the operating schedule (the book's variant 2 of structure change)."""
 
     type: str
@@ -45,8 +44,7 @@ class Command:
     t: float | None = None
 
 
-@dataclass(frozen=True, slots=True)
-class Estimate:
+class Estimate(NamedTuple):
     """The estimate right after the update with one accepted sample, with its predicted variance."""
 
     vehicle: str
@@ -60,16 +58,14 @@ class Estimate:
     mode: str
 
 
-@dataclass(frozen=True, slots=True)
-class ParamValue:
+class ParamValue(NamedTuple):
     """A parameter value with its standard error (``se`` is 0 for a configured prior)."""
 
     value: float
     se: float
 
 
-@dataclass(frozen=True, slots=True)
-class ParamReport:
+class ParamReport(NamedTuple):
     """Spectral parameters in use, per sensor and for the motion model (wire-v1 ParamReport)."""
 
     vehicle: str
@@ -79,8 +75,7 @@ class ParamReport:
     source: str = "prior"
 
 
-@dataclass(frozen=True, slots=True)
-class Event:
+class Event(NamedTuple):
     """Something the operator should know: a sensor joined or left, a fault, a rejected input, ..."""
 
     vehicle: str
@@ -90,8 +85,7 @@ class Event:
     detail: str = ""
 
 
-@dataclass(frozen=True, slots=True)
-class Truth:
+class Truth(NamedTuple):
     """Simulated ground truth of one vehicle (never read by the estimator)."""
 
     t: float

@@ -271,7 +271,7 @@ def test_encoding_an_invalid_value_raises_instead_of_writing_it(encode):
 
 
 def test_encoding_is_deterministic():
-    assert encode_estimate(EST) == encode_estimate(Estimate(*[getattr(EST, f) for f in EST.__slots__]))
+    assert encode_estimate(EST) == encode_estimate(Estimate(*[getattr(EST, f) for f in EST._fields]))
     same_event = Event("v1", 4.0, "input_rejected", "gnss", 'non-finite value "x"\n')
     assert encode_event(EVENT) == encode_event(same_event)
 
