@@ -43,14 +43,15 @@ class UpdateResult:
     variance: float
     applied: bool
     diffuse: bool = False
+    worst: float = 0.0
+    """The innovation of largest magnitude over the signals."""
 
     @property
     def normalized(self) -> float:
         """The largest innovation in units of its predicted standard deviation (0 for a diffuse update)."""
         if self.diffuse or self.variance <= 0.0:
             return 0.0
-        worst = float(self.innovation[np.argmax(np.abs(self.innovation))])
-        return worst / self.variance**0.5
+        return self.worst / self.variance**0.5
 
 
 class ContinuousDiscreteKF:
@@ -120,16 +121,17 @@ class ContinuousDiscreteKF:
                 if self._diffuse_rank <= 0:
                     self.Pinf = None
                 return UpdateResult(innovation, S, True, diffuse=True)
+        worst = max(innovation.tolist(), key=abs)
         if not S > 0.0:
-            return UpdateResult(innovation, S, False)
-        if gate is not None and max(map(abs, innovation.tolist())) ** 2 > gate * gate * S:
-            return UpdateResult(innovation, S, False)
+            return UpdateResult(innovation, S, False, worst=worst)
+        if gate is not None and worst * worst > gate * gate * S:
+            return UpdateResult(innovation, S, False, worst=worst)
         # Optimal gain K = PH/S: P - K S K^T = P - b b^T with b = PH/sqrt(S), a rank-one downdate that
         # is exactly symmetric in floating point and equals the Joseph form at this gain.
         self.x = self.x + (PH * (1.0 / S))[:, None] * innovation
         b = PH * (1.0 / S**0.5)
         self.P = self.P - b[:, None] * b
-        return UpdateResult(innovation, S, True)
+        return UpdateResult(innovation, S, True, worst=worst)
 
     def _joseph(self, K: np.ndarray, h: np.ndarray, r: float) -> None:
         """Joseph-form update (I - K h^T) P (I - K h^T)^T + r K K^T, valid for any gain K."""
