@@ -65,6 +65,17 @@ class EstimateCollector:
         received before, and published in consequence, has reached this client afterwards."""
         list(self.session.get(f"{self._prefix}/*/state", timeout=2.0))
 
+    def wait_for_events(self, kind: str, count: int, timeout: float) -> bool:
+        """Wait until ``count`` events of type ``kind`` have arrived (liveliness changes travel on their
+        own path, so a sync does not order them); False on timeout."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self._lock:
+                if sum(1 for e in self.events if e.type == kind) >= count:
+                    return True
+            time.sleep(0.01)
+        return False
+
     def __enter__(self) -> EstimateCollector:
         return self
 
@@ -151,7 +162,10 @@ def run_live(
         with SimPublisher(listen, prefix, speed=speed, silence_periods=SILENCE_PERIODS) as publisher:
             stats = publisher.publish(sim_messages)
             collector.wait(stats.samples, timeout=60.0 + stats.wall_s)
-        collector.sync()  # the sensors' departures (their tokens went with the publisher) reach us
+        # the sensors' departures: their tokens went with the publisher
+        sensors = {(m.vehicle, m.sensor) for m in sim_messages if m.topic_kind == "sensor"}
+        collector.wait_for_events("sensor_left", len(sensors) + stats.tokens_dropped, timeout=5.0)
+        collector.sync()
     # The daemon never reads truth; the dashboard shows it next to the estimates.
     for message in sim_messages:
         if isinstance(message.payload, Truth):
