@@ -70,7 +70,7 @@ class VehicleEstimator:
         self.tracks[sensor] = SensorTrack(sensor, params, commanded_on=self.announced.pop(sensor, True), alive=alive)
         self._rebuild()
         events: list[Output] = []
-        if alive is None:  # a liveliness token already announced it
+        if alive is None:  # no liveliness token announced it before
             events.append(Event(self.name, t, "sensor_joined", sensor, f"{kind} sensor, sigma2={params.sigma2:g}"))
         events.append(Event(self.name, t, "structure", sensor, "filter uses " + (", ".join(self._in_use) or "nothing")))
         return events
