@@ -123,6 +123,14 @@ class Engine:
         uses = ", ".join(v.sensors_in_use()) or "nothing"
         return [Event(vehicle, stamp, kind, sensor, f"liveliness; filter uses {uses}")]
 
+    def remove_sensor(self, vehicle: str, sensor: str, t: float | None = None) -> list[Output]:
+        """Remove a sensor's blocks from a vehicle's model, bumplessly (structure change, ch. 12.5)."""
+        v = self.vehicles.get(vehicle)
+        stamp = t if t is not None else self._last_time(vehicle)
+        if v is None or sensor not in v.tracks:
+            return self.reject(vehicle, sensor, stamp, f"cannot remove unknown sensor {sensor!r}")
+        return v.remove(sensor, stamp)
+
     def set_params(self, vehicle: str, motion: MotionParams | None = None,
                    sensors: dict[str, SensorParams] | None = None, t: float | None = None) -> list[Output]:
         """Hand a vehicle new parameter values (from self-tuning or an operator); bumpless."""

@@ -75,6 +75,14 @@ class VehicleEstimator:
         events.append(Event(self.name, t, "structure", sensor, "filter uses " + (", ".join(self._in_use) or "nothing")))
         return events
 
+    def remove(self, sensor: str, t: float) -> list[Output]:
+        """Take a sensor's blocks out of the model (its error states are marginalised out); it joins
+        again, from its priors, with its next sample."""
+        del self.tracks[sensor]
+        self._rebuild()
+        return [Event(self.name, t, "structure", sensor,
+                      "removed from the model; filter uses " + (", ".join(self._in_use) or "nothing"))]
+
     def set_params(self, motion: MotionParams | None = None, sensors: dict[str, SensorParams] | None = None,
                    t: float | None = None, reason: str = "new parameters") -> list[Output]:
         """Retune: new parameter values take effect from the next sample, without a jump of the state."""

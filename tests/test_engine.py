@@ -192,3 +192,20 @@ def test_innovations_that_stay_beyond_the_gate_are_followed_not_ignored():
     (est,) = _estimates(out)
     assert abs(est.position[0]) < 40.0
     assert 1 <= len(alarms) <= 6 and any("in a row" in a.detail for a in alarms)
+
+
+def test_removing_a_sensor_marginalises_its_blocks_without_a_jump():
+    cfg = EngineConfig(sensors={"p": SensorParams(kind="position", sigma2=100.0),
+                                "v": SensorParams(kind="velocity", sigma2=0.01, B2=0.01, gamma=1e-3)})
+    e = Engine(cfg)
+    for k in range(50):
+        e.feed("v1", "p", SensorSample(float(k), "position", (2.0 * k,)))
+        e.feed("v1", "v", SensorSample(k + 0.5, "velocity", (2.0,)))
+    before = e.state("v1")
+    assert "v.b" in before["states"]
+    (ev,) = e.remove_sensor("v1", "v", 50.0)
+    after = e.state("v1")
+    assert ev.type == "structure" and "v.b" not in after["states"] and after["estimate"] == before["estimate"]
+    (est,) = _estimates(e.feed("v1", "p", SensorSample(50.0, "position", (100.0,))))
+    assert est.sensors == ("p",)
+    assert _events(e.remove_sensor("v1", "ghost"), "input_rejected")
