@@ -11,7 +11,7 @@ README = Path(__file__).resolve().parents[1] / "README.md"
 def test_the_library_example_runs_and_reaches_the_complementary_filter_variance():
     (code,) = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
     namespace: dict = {}
-    exec(compile(code, "README.md", "exec"), namespace)  # noqa: S102 - the README's own example
+    exec(compile(code, "README.md", "exec"), namespace)
     estimate = namespace["estimate"]
     assert estimate.mode == "normal"
     assert estimate.position[0] == pytest.approx(30.0 * 4999.5, abs=150.0)
