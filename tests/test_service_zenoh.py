@@ -18,10 +18,12 @@ from typing import Any, NamedTuple
 import numpy as np
 import pytest
 import zenoh
+from contract import wire_contract_problems
 
 from adaptnav.engine import Engine
 from adaptnav.io.daemon import Daemon
 from adaptnav.io.mcap_io import RecordingWriter, read_recording, seconds_to_ns
+from adaptnav.io.replay import replay
 from adaptnav.io.sensor_publisher import SimPublisher
 from adaptnav.io.zenoh_config import (
     check_loopback_endpoint,
@@ -309,6 +311,9 @@ def test_recording_holds_inputs_and_outputs(endpoint: str, tmp_path: Path) -> No
     assert [seconds_to_ns(e["t"]) for e in estimates] == [
         m.publish_time_ns for m in by_topic["adaptnav/v1/estimate"]
     ]
+    # and a live recording (log_time = receive time) replays offline within the contract
+    replay(path, tmp_path / "replayed.mcap")
+    assert wire_contract_problems(path, tmp_path / "replayed.mcap") == []
 
 
 def test_extreme_times_never_put_nan_on_the_wire_nor_stop_the_worker(endpoint: str, tmp_path: Path) -> None:
