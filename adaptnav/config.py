@@ -48,6 +48,11 @@ class EngineConfig(BaseModel):
     """Innovations beyond this many predicted sigmas are not applied (an outlier alarm); None: off."""
     params_interval: float = Field(default=10.0, gt=0.0)
     """Seconds of sample time between two ParamReports of a vehicle."""
+    reorder_window: float = Field(default=2.0, ge=0.0)
+    """Seconds of samples kept with the filter state before each. A sample older than the newest one
+    processed (out of order across sensors) is then taken in its time order: the filter goes back,
+    takes it, and takes the later samples again (their estimates were published already). A sample
+    older than what is kept is taken at the current time, with an alarm. 0 turns this off."""
     max_gap: float = Field(default=1e6, gt=0.0)
     """A vehicle silent for longer than this (s) restarts from its priors: nothing it knew still holds,
     and one prediction over an absurd gap would only lose precision."""

@@ -6,10 +6,13 @@ are equal: one :class:`ContinuousDiscreteKF` carries one mean per axis and one c
 
 from __future__ import annotations
 
+import math
+from collections import deque
+
 import numpy as np
 
 from adaptnav.config import EngineConfig
-from adaptnav.filters.kalman import ContinuousDiscreteKF, UpdateResult
+from adaptnav.filters.kalman import ContinuousDiscreteKF, FilterMark, UpdateResult
 from adaptnav.models.assembly import assemble
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.structure.presence import SensorTrack
@@ -19,6 +22,11 @@ GATE_PERSISTENCE = 3
 """After this many samples of one sensor in a row beyond the gate, the gate is suspended for it."""
 GATE_REARM = 20
 """After this many of its samples in a row within the gate, a suspended gate is armed again."""
+
+
+_Step = tuple[float, str, SensorSample, FilterMark, tuple]
+"""A processed sample of the reorder window: (t, sensor, sample, filter state before it, the sensor
+track's timing before it). A plain tuple: one is made for every sample."""
 
 
 class VehicleEstimator:
@@ -42,6 +50,10 @@ class VehicleEstimator:
         self._in_use: tuple[str, ...] = ()
         self._hv = np.zeros(0)
         self._steady_mode = "memory"
+        self._history: deque[_Step] = deque()
+        """The samples of the reorder window with the filter state before each, oldest first."""
+        self._rewind_floor = -math.inf
+        """No sample older than this can be taken in its time order any more."""
 
     # -- structure ---------------------------------------------------------------------------------
     def _rebuild(self) -> None:
@@ -53,7 +65,13 @@ class VehicleEstimator:
             self.filter.set_model(model)
         assert model.states[0] == "s", "the coordinate is state 0 of every model"
         self._hv = model.velocity
+        self._forget_history(self.filter.t)  # no going back across a change of the model
         self.structure_changed()
+
+    def _forget_history(self, t: float | None) -> None:
+        self._history.clear()
+        if t is not None:
+            self._rewind_floor = max(self._rewind_floor, t)
 
     def structure_changed(self) -> None:
         """Call after a sensor joins, is switched, or its liveliness changes."""
@@ -115,9 +133,22 @@ class VehicleEstimator:
         events: list[Output] = []
         f = self.filter
         assert f is not None
-        if f.t is not None and t - f.t > self.config.max_gap:
+        window = self.config.reorder_window
+        if f.t is not None and t < f.t:
+            if window > 0.0 and t >= self._rewind_floor:
+                return self._reorder(sensor, sample, gate)
+            # Too late to go back: taken at the current time (the prediction below does nothing).
+            events.append(Event(self.name, t, "alarm", sensor,
+                                f"{f.t - t:.3g} s older than the newest sample: taken at the current time"))
+            self._forget_history(f.t)
+        elif f.t is not None and t - f.t > self.config.max_gap:
             events.append(self.restart(t, f"a gap of {t - f.t:.3g} s in the data"))
             f = self.filter
+        elif window > 0.0:
+            history = self._history
+            history.append((t, sensor, sample, f.mark(), track.timing()))
+            while history[0][0] < t - window:
+                self._rewind_floor = history.popleft()[0]
         f.predict(t)
         if track.in_use:
             m = f.model.measurements[sensor]
@@ -133,12 +164,35 @@ class VehicleEstimator:
                 f.reset_state(m.integrator)
             elif usable:
                 res = f.update(m.h, np.asarray(sample.value), m.sigma2 / interval, use_gate)
-            if res is not None and gate is not None and not res.diffuse:
+            if res is not None and gate is not None and not res.diffuse and (
+                track.gated_in_row or track.gate_suspended or res.worst * res.worst > gate * gate * res.variance
+            ):
                 events += self._follow_gate(track, res, gate, t)
         track.accept(t)
         outputs: list[Output] = [self.estimate(t), *events]
         if self._next_params_t is None or sample.t >= self._next_params_t:
             outputs.append(self.param_report(sample.t))
+        return outputs
+
+    def _reorder(self, sensor: str, sample: SensorSample, gate: float | None) -> list[Output]:
+        """A sample older than the newest one processed, within the reorder window: go back to just
+        before the first later sample, take this one, then the later ones again. Only this sample's
+        outputs are returned; the later samples' estimates were published already."""
+        f = self.filter
+        assert f is not None
+        history = self._history
+        later: list[_Step] = []
+        while history and history[-1][0] > sample.t:
+            later.append(history.pop())
+        later.reverse()
+        f.rewind(later[0][3])
+        for _, name, _, _, timing in reversed(later):
+            self.tracks[name].restore_timing(timing)
+        outputs = self.process(sensor, sample, gate)
+        published = self.seq, self.last_estimate, self._next_params_t
+        for _, name, again, _, _ in later:
+            self.process(name, again, gate)
+        self.seq, self.last_estimate, self._next_params_t = published
         return outputs
 
     def _follow_gate(self, track: SensorTrack, res: UpdateResult, gate: float, t: float) -> list[Output]:
@@ -168,6 +222,7 @@ class VehicleEstimator:
     def restart(self, t: float, why: str) -> Event:
         """Start the filter again from the priors (the sensors and their bookkeeping stay)."""
         assert self.filter is not None
+        self._forget_history(t)
         self.filter = ContinuousDiscreteKF(self.filter.model, signals=self.filter.signals)
         for track in self.tracks.values():
             track.last_t = None
@@ -178,6 +233,7 @@ class VehicleEstimator:
         first time it happens to this sensor."""
         track = self.tracks[sensor]
         assert self.filter is not None
+        self._forget_history(self.filter.t)
         self.filter.predict(sample.t)
         track.accept(sample.t)
         outputs: list[Output] = [self.estimate(sample.t)]

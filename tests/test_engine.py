@@ -209,3 +209,59 @@ def test_removing_a_sensor_marginalises_its_blocks_without_a_jump():
     (est,) = _estimates(e.feed("v1", "p", SensorSample(50.0, "position", (100.0,))))
     assert est.sensors == ("p",)
     assert _events(e.remove_sensor("v1", "ghost"), "input_rejected")
+
+
+def _pos_vel_ins_config():
+    return EngineConfig(sensors={"p": SensorParams(kind="position", sigma2=1e4),
+                                 "v": SensorParams(kind="velocity", sigma2=0.01, B2=0.01, gamma=1e-3),
+                                 "a": SensorParams(kind="acceleration", sigma2=1e-4)})
+
+
+def _stream(n=300):
+    rng = np.random.default_rng(11)
+    out = []
+    for k in range(n):
+        t = 0.1 * k
+        out.append(("p" if k % 5 == 0 else "v" if k % 5 in (1, 3) else "a", t, rng.normal()))
+    kinds = {"p": "position", "v": "velocity", "a": "acceleration"}
+    return [(s, SensorSample(t, kinds[s], (float(z), float(-z)))) for s, t, z in out]
+
+
+def test_a_late_sample_is_taken_in_its_time_order():
+    stream = _stream()
+    in_order = Engine(_pos_vel_ins_config())
+    by_t = {}
+    for s, x in stream:
+        (est,) = _estimates(in_order.feed("v1", s, x))
+        by_t[x.t] = est
+    shuffled = list(stream)
+    # three samples arrive late, by 0.4, 0.1 and 0.4 s, one of them an accelerometer's
+    moved = {100: 4, 152: 1, 205: 4}
+    for i, shift in moved.items():
+        shuffled.insert(i + shift, shuffled.pop(i))
+    late = Engine(_pos_vel_ins_config())
+    late_times = {stream[i][1].t for i in moved}
+    for s, x in shuffled:
+        (est,) = _estimates(late.feed("v1", s, x))
+        if x.t in late_times:
+            assert est.position == by_t[x.t].position  # its estimate is the in-order one, exactly
+    assert late.state("v1")["estimate"]["t"] == stream[-1][1].t
+    f_in, f_late = in_order.vehicles["v1"].filter, late.vehicles["v1"].filter
+    np.testing.assert_array_equal(f_in.x, f_late.x)
+    np.testing.assert_array_equal(f_in.P, f_late.P)
+
+
+def test_a_sample_older_than_the_reorder_window_is_taken_now_with_an_alarm():
+    config = _pos_vel_ins_config()
+    config = config.model_copy(update={"reorder_window": 0.3,
+                                       "sensors": {**config.sensors, "q": SensorParams(kind="position", sigma2=1e4)}})
+    e = Engine(config)
+    stream = _stream()
+    stream.insert(10, ("q", SensorSample(0.95, "position", (0.0, 0.0))))
+    stream.append(("q", SensorSample(stream[-1][1].t - 1.0, "position", (0.0, 0.0))))  # 1 s late
+    alarms = []
+    for s, x in stream:
+        out = e.feed("v1", s, x)
+        assert len(_estimates(out)) == 1 and _estimates(out)[0].t == x.t
+        alarms += [a for a in _events(out, "alarm") if "older than the newest" in a.detail]
+    assert len(alarms) == 1

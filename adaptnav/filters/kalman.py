@@ -11,11 +11,14 @@
 * The model can be replaced between two samples (:meth:`set_model`): states that persist keep their
   mean and covariance, new states start from their prior, removed states are marginalised out. That
   is the bumpless structure change and retuning of ch. 12.
+* No array is ever changed in place, so a saved state (:meth:`mark`) costs nothing and the filter can
+  go back to it (:meth:`rewind`) to take a late sample in its time order.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -52,6 +55,18 @@ class UpdateResult:
         if self.diffuse or self.variance <= 0.0:
             return 0.0
         return self.worst / self.variance**0.5
+
+
+class FilterMark(NamedTuple):
+    """A saved filter state (see :meth:`ContinuousDiscreteKF.mark`)."""
+
+    t: float | None
+    x: np.ndarray
+    P: np.ndarray
+    Pinf: np.ndarray | None
+    diffuse_rank: int
+    unsymmetric: int
+    model: StateSpaceModel
 
 
 class ContinuousDiscreteKF:
@@ -143,12 +158,28 @@ class ContinuousDiscreteKF:
 
     def reset_state(self, index: int) -> None:
         """Set one state to zero with zero variance (restarting an accelerometer's interval integrator)."""
+        self.x = self.x.copy()
         self.x[index] = 0.0
+        self.P = self.P.copy()
         self.P[index, :] = 0.0
         self.P[:, index] = 0.0
         if self.Pinf is not None:
+            self.Pinf = self.Pinf.copy()
             self.Pinf[index, :] = 0.0
             self.Pinf[:, index] = 0.0
+
+    # -- rewinding ---------------------------------------------------------------------------------
+    def mark(self) -> FilterMark:
+        """The filter's state now, to :meth:`rewind` to later. Cheap: the arrays are never changed in
+        place (every operation makes new ones), so the mark holds references, not copies."""
+        return FilterMark(self.t, self.x, self.P, self.Pinf, self._diffuse_rank, self._unsymmetric, self.model)
+
+    def rewind(self, mark: FilterMark) -> None:
+        """Go back to a :meth:`mark` taken with the current model."""
+        if mark.model is not self.model:
+            raise ValueError("the mark was taken with another model")
+        self.t, self.x, self.P, self.Pinf = mark.t, mark.x, mark.P, mark.Pinf
+        self._diffuse_rank, self._unsymmetric = mark.diffuse_rank, mark.unsymmetric
 
     # -- outputs -----------------------------------------------------------------------------------
     def position_velocity(self, hv: np.ndarray) -> tuple[list[float], list[float], float, float]:

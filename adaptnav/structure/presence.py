@@ -58,6 +58,15 @@ class SensorTrack:
             return dt
         return None if integrating else typical
 
+    def timing(self) -> tuple:
+        """What processing a sample changes in this track, to put it back when rewinding."""
+        return (self.last_t, self.typical_interval, self.samples, self.gated_in_row, self.gate_suspended,
+                self.fits_in_row)
+
+    def restore_timing(self, saved: tuple) -> None:
+        (self.last_t, self.typical_interval, self.samples, self.gated_in_row, self.gate_suspended,
+         self.fits_in_row) = saved
+
     def accept(self, t: float) -> None:
         """Record an accepted sample at ``t``."""
         if self.last_t is not None:
