@@ -12,6 +12,7 @@ from collections import Counter, defaultdict
 from pathlib import Path
 
 from mcap.reader import make_reader
+from mcap.writer import Writer
 
 REPO = Path(__file__).resolve().parents[1]
 WIRE_CHECK = REPO.parent / "shared" / "tools" / "wire_check.py"
@@ -143,3 +144,19 @@ def wire_contract_problems(input_path, output_path):
         if rejected[vehicle] < n:
             problems.append(f"{vehicle}: {n} malformed samples but {rejected[vehicle]} input_rejected events")
     return problems
+
+
+def write_raw(path, rows, chunk_size=1024 * 1024):
+    """(topic, log_time, payload) rows written straight with mcap's own Writer, in the given file
+    order: any topic, schemaless, zstd chunks of ``chunk_size`` bytes (a recording adaptnav did not
+    write)."""
+    with open(path, "wb") as f:
+        w = Writer(f, chunk_size=chunk_size)
+        w.start()
+        channels = {}
+        for key, log_time, data in rows:
+            if key not in channels:
+                channels[key] = w.register_channel(topic=key, message_encoding="json", schema_id=0)
+            w.add_message(channels[key], log_time=log_time, data=data, publish_time=log_time)
+        w.finish()
+    return path

@@ -5,8 +5,9 @@ import json
 import random
 
 import pytest
+from contract import write_raw
 from mcap.reader import make_reader
-from mcap.writer import CompressionType, Writer
+from mcap.writer import Writer
 
 from adaptnav.io.mcap_io import (
     METADATA_NAME,
@@ -119,19 +120,6 @@ def test_the_writer_refuses_what_wire_v1_cannot_record(tmp_path):
     assert list(read_recording(tmp_path / "x.mcap")) == []
 
 
-def _write_chunked(path, messages, chunk_size):
-    """A recording written straight with mcap's Writer, small chunks, messages in the given file order."""
-    with open(path, "wb") as f:
-        w = Writer(f, chunk_size=chunk_size, compression=CompressionType.ZSTD)
-        w.start()
-        ids = {}
-        for key, log_time, data in messages:
-            if key not in ids:
-                ids[key] = w.register_channel(topic=key, message_encoding="json", schema_id=0)
-            w.add_message(ids[key], log_time=log_time, data=data, publish_time=log_time)
-        w.finish()
-
-
 def _mcap_order(path):
     with open(path, "rb") as f:
         return [RecordedMessage(c.topic, m.log_time, m.publish_time, m.data)
@@ -145,7 +133,7 @@ def test_order_matches_mcap_log_time_order_across_many_chunks(tmp_path, shuffled
     if shuffled:
         random.Random(1).shuffle(messages)
     path = tmp_path / "chunked.mcap"
-    _write_chunked(path, messages, chunk_size=2048)
+    write_raw(path, messages, chunk_size=2048)
     with open(path, "rb") as f:
         assert len(make_reader(f).get_summary().chunk_indexes) > 10
     got = list(read_recording(path))
@@ -161,7 +149,7 @@ def test_disorder_inside_chunks_that_do_not_overlap_is_sorted(tmp_path):
             payload = b'{"pad":"' + b"x" * (5000 if i == 9 else 10) + b'"}'
             messages.append((GNSS, group * 1_000_000 + (9 - i) * 1000, payload))
     path = tmp_path / "grouped.mcap"
-    _write_chunked(path, messages, chunk_size=4000)
+    write_raw(path, messages, chunk_size=4000)
     with open(path, "rb") as f:
         chunks = sorted(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.message_start_time)
     assert len(chunks) == 20
@@ -174,7 +162,7 @@ def test_disorder_inside_chunks_that_do_not_overlap_is_sorted(tmp_path):
 def test_a_truncated_recording_yields_what_it_holds_then_fails(tmp_path):
     path = tmp_path / "full.mcap"
     messages = [(GNSS, k * 1000, _sample(k * 1e-6, random.Random(k).random())) for k in range(4000)]
-    _write_chunked(path, messages, chunk_size=4096)
+    write_raw(path, messages, chunk_size=4096)
     data = path.read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: len(data) // 2])

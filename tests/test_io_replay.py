@@ -14,9 +14,8 @@ import sys
 from collections import defaultdict
 
 import pytest
-from contract import REPO, WIRE_CHECK, _messages, wire_contract_problems
+from contract import REPO, WIRE_CHECK, _messages, wire_contract_problems, write_raw
 from mcap.reader import make_reader
-from mcap.writer import Writer
 
 from adaptnav.cli import main as cli_main
 from adaptnav.engine import Engine
@@ -72,20 +71,6 @@ def _simulated(duration=60.0, seed=0):
     return items
 
 
-def _write_raw(path, rows, chunk_size=1024 * 1024):
-    """(topic, log_time, payload) rows written straight with mcap's Writer: any topic, schemaless."""
-    with open(path, "wb") as f:
-        w = Writer(f, chunk_size=chunk_size)
-        w.start()
-        channels = {}
-        for key, log_time, data in rows:
-            if key not in channels:
-                channels[key] = w.register_channel(topic=key, message_encoding="json", schema_id=0)
-            w.add_message(channels[key], log_time=log_time, data=data, publish_time=log_time)
-        w.finish()
-    return path
-
-
 def _write_simulated(path, prefix="adaptnav", extra=()):
     """Write the simulated run; ``extra`` are raw (vehicle, topic suffix, t, payload) messages to mix in.
 
@@ -103,7 +88,7 @@ def _write_simulated(path, prefix="adaptnav", extra=()):
     rows += [(t, f"{prefix}/{vehicle}/{suffix}", data) for vehicle, suffix, t, data in extra]
     rows.sort(key=lambda row: row[0])
     if extra:
-        return _write_raw(path, [(key, seconds_to_ns(t), data) for t, key, data in rows])
+        return write_raw(path, [(key, seconds_to_ns(t), data) for t, key, data in rows])
     with RecordingWriter(path, axes={"v1": ["along", "cross"], "v2": ["along"]}) as w:
         for t, key, data in rows:
             w.write(key, data, seconds_to_ns(t), seconds_to_ns(t))
@@ -391,7 +376,7 @@ def test_an_unreadable_input_exits_1_with_one_line_and_no_output(tmp_path, capsy
 
 def test_a_truncated_input_is_replayed_as_far_as_it_goes(tmp_path, capsys):
     simulated = _messages(_write_simulated(tmp_path / "sim.mcap"))
-    full = _write_raw(tmp_path / "full.mcap", simulated, chunk_size=4096)
+    full = write_raw(tmp_path / "full.mcap", simulated, chunk_size=4096)
     data = full.read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: len(data) // 2])
