@@ -52,8 +52,7 @@ class Engine:
             outputs += v.process(sensor, sample, self.config.gate_sigma)
         else:
             outputs += v.process_unusable(sensor, sample, f"kind {sample.kind!r}, sensor is {v.tracks[sensor].kind!r}")
-        self.counters.accepted += 1
-        self.counters.estimates += 1
+        self.counters.accepted += 1  # one estimate per accepted sample
         return outputs
 
     @staticmethod
@@ -147,7 +146,7 @@ class Engine:
         return {
             "vehicles": {name: v.snapshot() for name, v in self.vehicles.items()},
             "counters": {"accepted": self.counters.accepted, "rejected": self.counters.rejected,
-                         "estimates": self.counters.estimates, "by_reason": dict(self.counters.by_reason)},
+                         "by_reason": dict(self.counters.by_reason)},
         }
 
 

@@ -14,18 +14,6 @@ from typing import Literal, NamedTuple
 SensorKind = Literal["position", "velocity", "acceleration"]
 SENSOR_KINDS: tuple[str, ...] = ("position", "velocity", "acceleration")
 
-EventType = Literal[
-    "sensor_joined",
-    "sensor_left",
-    "fault",
-    "recovered",
-    "structure",
-    "retune",
-    "alarm",
-    "input_rejected",
-]
-
-
 class SensorSample(NamedTuple):
     """One measurement of one sensor: ``value`` holds one number per axis (wire-v1 SensorSample)."""
 
@@ -102,5 +90,4 @@ class Counters:
 
     accepted: int = 0
     rejected: int = 0
-    estimates: int = 0
     by_reason: dict[str, int] = field(default_factory=dict)

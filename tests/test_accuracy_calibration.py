@@ -13,6 +13,7 @@ from scipy.stats import chi2
 
 from adaptnav.accuracy import calibration
 from adaptnav.accuracy.evaluate import run_against_truth
+from adaptnav.accuracy.metrics import TWO_SIGMA_COVERAGE
 from adaptnav.engine import Engine
 from adaptnav.sim import load_scenario, simulate
 
@@ -58,5 +59,6 @@ def test_two_sigma_band_holds_about_95_percent_of_the_errors():
     c = calibration(np.concatenate(errs), np.concatenate(vars_))
     # samples 50 apart within a run are correlated; the band allows for an effective n of a tenth
     n_eff = c.n / 10
-    se = np.sqrt(0.0455 * 0.9545 / n_eff)
-    assert abs(c.inside_2sigma - 0.9545) < 4 * se
+    p = TWO_SIGMA_COVERAGE
+    se = np.sqrt(p * (1 - p) / n_eff)
+    assert abs(c.inside_2sigma - p) < 4 * se

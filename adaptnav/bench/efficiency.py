@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from adaptnav.accuracy.evaluate import run_against_truth
+from adaptnav.accuracy.metrics import efficiency
 from adaptnav.bench.reference import ReferenceFilter
 from adaptnav.config import EngineConfig, VehicleConfig
 from adaptnav.engine import Engine
@@ -94,7 +95,7 @@ def efficiency_rows(runs: int = 20, scenarios: tuple[str, ...] = SCENARIOS, dura
             a = np.array(vals)
             ratios = a[:, 0] / a[:, 1]
             rows.append(EfficiencyRow(
-                name, label, float(a[:, 0].sum() / a[:, 1].sum()),
+                name, label, efficiency(float(a[:, 0].sum()), float(a[:, 1].sum())),
                 float(ratios.std(ddof=1) / np.sqrt(len(ratios))) if len(ratios) > 1 else float("nan"),
                 len(ratios), float(a[:, 2].mean()),
             ))
