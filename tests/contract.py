@@ -14,6 +14,10 @@ from pathlib import Path
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
+from adaptnav.io.mcap_io import RecordingWriter, seconds_to_ns
+from adaptnav.sim import load_scenario, simulate
+from adaptnav.sim.cli import write_simulation
+
 REPO = Path(__file__).resolve().parents[1]
 WIRE_CHECK = REPO.parent / "shared" / "tools" / "wire_check.py"
 
@@ -160,3 +164,38 @@ def write_raw(path, rows, chunk_size=1024 * 1024):
             w.add_message(channels[key], log_time=log_time, data=data, publish_time=log_time)
         w.finish()
     return path
+
+
+# Malformed for every reader of the contract; each goes to one of the vehicle's sensor topics.
+SALT = [
+    b'{"t":%(t)s,"kind":"position","value":[NaN]}',
+    b'{"t":%(t)s,"kind":"velocity","value":"fast"}',
+    b'{"kind":"position","value":[1]}',
+    b'{"t":%(t)s,"kind":"sonar","value":[1]}',
+    b"\x00\x01 not json",
+    b'{"t":-1e999,"kind":"position","value":[1]}',
+]
+
+
+def record_scenario(path, name: str, salted: bool) -> int:
+    """Record a built-in scenario (seed 3) with, if ``salted``, bad messages spread over it; returns
+    how many bad ones."""
+    scenario = load_scenario(name)
+    sim = simulate(scenario, seed=3)
+    bad = 0
+    with RecordingWriter(path) as w:
+        write_simulation(sim, w)
+        if salted:
+            for vehicle, axes in sim.axes.items():
+                sensors = sorted(sim.vehicles[vehicle].sensors)
+                for i, payload in enumerate(SALT):
+                    t = scenario.duration * (i + 1) / (len(SALT) + 2)
+                    topic = f"adaptnav/{vehicle}/sensor/{sensors[i % len(sensors)]}"
+                    w.write(topic, payload % {b"t": repr(t).encode()}, seconds_to_ns(t), seconds_to_ns(t))
+                    bad += 1
+                # a sample with one axis too many
+                w.write(f"adaptnav/{vehicle}/sensor/{sensors[0]}",
+                        b'{"t":1.0,"kind":"position","value":[%s]}' % b",".join([b"0"] * (len(axes) + 1)),
+                        seconds_to_ns(scenario.duration), seconds_to_ns(scenario.duration))
+                bad += 1
+    return bad

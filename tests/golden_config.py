@@ -1,0 +1,6 @@
+"""The replay the golden test pins: today's behaviour of every role."""
+from adaptnav.io.replay import replay
+
+
+def golden_replay(inp, out):
+    return replay(inp, out)
