@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import tomllib
 from pathlib import Path
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
@@ -36,10 +37,39 @@ class VehicleConfig(BaseModel):
     sensors: dict[str, SensorParams] = Field(default_factory=dict)
 
 
+class Limits(BaseModel):
+    """Bounds on what input may make the engine hold (DESIGN principle 6: bad input stops at the edge).
+
+    A sample beyond a limit is rejected with its code (``vehicle_limit``, ``sensor_limit``,
+    ``axis_limit``, ``time_implausible``)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    max_vehicles: int = Field(default=1000, ge=1)
+    max_sensors: int = Field(default=32, ge=1)
+    """Sensors per vehicle."""
+    max_axes: int = Field(default=16, ge=1)
+    max_time_lead: float = Field(default=300.0, gt=0.0, allow_inf_nan=False)
+    """How far (s) a sample's time may run ahead of its vehicle's newest sample, beyond the receive
+    time that passed in between: a time further ahead is implausible and never becomes the clock."""
+    max_abs_time: float = Field(default=1e11, gt=0.0, allow_inf_nan=False)
+    """No sample time is larger in magnitude (about 3,000 years)."""
+    pending: int = Field(default=1024, ge=0)
+    """Commands and liveliness changes remembered for sensors of vehicles not seen yet."""
+
+
 class EngineConfig(BaseModel):
     """Everything the engine needs besides the data."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
+
+    tuning: Literal["fixed"] = "fixed"
+    """The tuner (:mod:`adaptnav.tuning`): ``fixed`` keeps the configured values or the priors."""
+    structure: Literal["gate"] = "gate"
+    """The structure policy (:mod:`adaptnav.structure`): ``gate`` leaves out outliers."""
+    accuracy: Literal["covariance"] = "covariance"
+    """The accuracy indicator (:mod:`adaptnav.accuracy`): ``covariance`` publishes the filters' own."""
+    limits: Limits = Limits()
 
     motion: MotionParams = MotionParams()
     sensors: dict[str, SensorParams] = Field(default_factory=dict)
@@ -77,11 +107,21 @@ class EngineConfig(BaseModel):
         v = self.vehicles.get(vehicle)
         return v.axes if v is not None else None
 
+    def motion_source(self, vehicle: str) -> str:
+        """``config`` if the motion of ``vehicle`` is configured, else ``prior``."""
+        v = self.vehicles.get(vehicle)
+        configured = (v is not None and v.motion is not None) or "motion" in self.model_fields_set
+        return "config" if configured else "prior"
+
     def sensor_for(self, vehicle: str, sensor: str, kind: str) -> SensorParams:
         """The configured error model of ``sensor`` on ``vehicle``, or the prior for its kind."""
+        return self.sensor_source(vehicle, sensor, kind)[0]
+
+    def sensor_source(self, vehicle: str, sensor: str, kind: str) -> tuple[SensorParams, str]:
+        """The error model of ``sensor`` on ``vehicle`` and where it comes from (``config`` or ``prior``)."""
         v = self.vehicles.get(vehicle)
         if v is not None and sensor in v.sensors:
-            return v.sensors[sensor]
+            return v.sensors[sensor], "config"
         if sensor in self.sensors:
-            return self.sensors[sensor]
-        return default_sensor(kind)
+            return self.sensors[sensor], "config"
+        return default_sensor(kind), "prior"

@@ -2,22 +2,37 @@
 
 It never touches Zenoh, files, threads or the wall clock (DESIGN principle 1): the daemon, offline
 replay, tests and benchmarks all drive this same object, so replay is deterministic. Several vehicles
-run side by side; each has one independent estimator per axis (:mod:`adaptnav.vehicle`).
+run side by side (:mod:`adaptnav.vehicle`).
 
 Inputs are checked where they enter (DESIGN principle 6): a malformed sample becomes an
-``input_rejected`` event and a counter, never an exception, and nothing already accepted is lost. A
-well-formed sample always gets its estimate, even when it cannot be used (an outlier, or a kind that
+``input_rejected`` event with its :class:`~adaptnav.types.Code` and a counter, never an exception, and
+nothing already accepted is lost. A vehicle exists once one of its samples is accepted, never for a
+sample that is rejected, and no input grows the engine without bound (:class:`~adaptnav.config.Limits`).
+A well-formed sample always gets its estimate, even when it cannot be used (an outlier, or a kind that
 contradicts its sensor's): it is then left out of the update and an ``alarm`` event says why.
 """
 
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 
 from adaptnav.config import EngineConfig
 from adaptnav.models.params import MotionParams, SensorParams
-from adaptnav.types import SENSOR_KINDS, Command, Counters, Event, Output, SensorSample
-from adaptnav.vehicle import VehicleEstimator
+from adaptnav.types import (
+    SENSOR_KINDS,
+    Code,
+    Command,
+    CommandType,
+    Counters,
+    Event,
+    EventType,
+    Output,
+    SensorSample,
+)
+from adaptnav.vehicle import Vehicle
+
+ENGINE_SNAPSHOT_VERSION = 1
 
 
 class Engine:
@@ -25,53 +40,83 @@ class Engine:
 
     def __init__(self, config: EngineConfig | None = None) -> None:
         self.config = config or EngineConfig()
-        self.vehicles: dict[str, VehicleEstimator] = {}
+        self.vehicles: dict[str, Vehicle] = {}
         self.counters = Counters()
-
-    def _vehicle(self, vehicle: str) -> VehicleEstimator:
-        v = self.vehicles.get(vehicle)
-        if v is None:
-            v = self.vehicles[vehicle] = VehicleEstimator(vehicle, self.config)
-        return v
+        self._clock: dict[str, tuple[float, float | None]] = {}
+        """Per vehicle: its newest sample time and the receive time of that sample."""
+        self._pending: OrderedDict[tuple[str, str], tuple[bool | None, bool | None]] = OrderedDict()
+        """(vehicle, sensor) -> (commanded on, alive) announced before the vehicle's first sample."""
 
     # -- inputs ------------------------------------------------------------------------------------
-    def feed(self, vehicle: str, sensor: str, sample: SensorSample) -> list[Output]:
-        """Process one sample; exactly one Estimate (t == sample.t) comes back if it is accepted."""
-        reason = _check_sample(sample)
-        v = self._vehicle(vehicle)
-        if reason is None:
-            reason = self._check_against(v, sensor, sample)
-        if reason is not None:
-            return self.reject(vehicle, sensor, sample.t if math.isfinite(sample.t) else None, reason)
-        outputs: list[Output] = []
-        if v.n_axes is None:
-            v.n_axes = len(sample.value)
-        if sensor not in v.tracks:
-            outputs += v.join(sensor, sample.kind, sample.t)
-        if v.tracks[sensor].kind == sample.kind:
-            outputs += v.process(sensor, sample, self.config.gate_sigma)
-        else:
-            outputs += v.process_unusable(sensor, sample, f"kind {sample.kind!r}, sensor is {v.tracks[sensor].kind!r}")
-        self.counters.accepted += 1  # one estimate per accepted sample
-        return outputs
+    def feed(self, vehicle: str, sensor: str, sample: SensorSample, receive_t: float | None = None) -> list[Output]:
+        """Process one sample; exactly one Estimate (t == sample.t) comes back if it is accepted.
 
-    @staticmethod
-    def _check_against(v: VehicleEstimator, sensor: str, sample: SensorSample) -> str | None:
-        """Checks that need what the engine already knows of the vehicle and sensor."""
-        if v.n_axes is not None and len(sample.value) != v.n_axes:
-            return f"{len(sample.value)} axes, vehicle has {v.n_axes}"
-        track = v.tracks.get(sensor)
-        if track is not None and track.last_t is not None and not sample.t > track.last_t:
-            return f"t={sample.t!r} not after the sensor's previous sample t={track.last_t!r}"
+        ``receive_t`` (s, any time base) is when the sample arrived: with it, a sample whose time runs
+        ahead of its vehicle's clock by more than the receive time that passed (plus
+        ``limits.max_time_lead``) is implausible and rejected, so no single sample can set a vehicle's
+        clock far ahead. The ingest always passes it.
+        """
+        v = self.vehicles.get(vehicle)
+        rejection = _check_sample(sample) or self._check_against(vehicle, v, sensor, sample, receive_t)
+        if rejection is not None:
+            code, reason = rejection
+            return self.reject(vehicle, sensor, sample.t if math.isfinite(sample.t) else None, code, reason)
+        if v is None:
+            v = self._create(vehicle, len(sample.value))
+        clock = self._clock.get(vehicle)
+        if clock is None or sample.t >= clock[0]:
+            self._clock[vehicle] = (sample.t, receive_t)
+        self.counters.accepted += 1  # one estimate per accepted sample
+        return v.take(sensor, sample)
+
+    def _check_against(self, name: str, v: Vehicle | None, sensor: str, sample: SensorSample,
+                       receive_t: float | None) -> tuple[Code, str] | None:
+        """Checks that need what the engine already knows of the vehicle and sensor, and its limits."""
+        limits = self.config.limits
+        n = len(sample.value)
+        if abs(sample.t) > limits.max_abs_time:
+            return Code.TIME_IMPLAUSIBLE, f"t={sample.t!r} beyond {limits.max_abs_time:g} s"
+        if v is None:
+            if len(self.vehicles) >= limits.max_vehicles:
+                return Code.VEHICLE_LIMIT, f"already {len(self.vehicles)} vehicles, the limit"
+            if n > limits.max_axes:
+                return Code.AXIS_LIMIT, f"{n} axes, limit {limits.max_axes}"
+            axes = self.config.axes_for(name)
+            if axes is not None and n != len(axes):
+                return Code.AXIS_COUNT, f"{n} axes, vehicle has {len(axes)}"
+            return None
+        if n != v.n_axes:
+            return Code.AXIS_COUNT, f"{n} axes, vehicle has {v.n_axes}"
+        track = v.presence.tracks.get(sensor)
+        if track is None:
+            if len(v.presence.tracks) >= limits.max_sensors:
+                return Code.SENSOR_LIMIT, f"already {len(v.presence.tracks)} sensors, the limit"
+        elif track.last_t is not None and not sample.t > track.last_t:
+            return Code.NOT_INCREASING, f"t={sample.t!r} not after the sensor's previous sample t={track.last_t!r}"
+        clock, clock_receive = self._clock.get(name, (None, None))
+        if clock is not None and receive_t is not None and clock_receive is not None:
+            lead = sample.t - clock - max(receive_t - clock_receive, 0.0)
+            if lead > limits.max_time_lead:
+                return Code.TIME_IMPLAUSIBLE, (f"t={sample.t!r} is {lead:.3g} s ahead of the vehicle's clock "
+                                               f"(limit {limits.max_time_lead:g} s)")
         return None
 
-    def reject(self, vehicle: str, sensor: str | None, t: float | None, reason: str) -> list[Output]:
-        """Record an input that cannot be used (the I/O layer calls this for unparseable messages)."""
-        self.counters.rejected += 1
-        key = reason.split(" ", 1)[0]
-        self.counters.by_reason[key] = self.counters.by_reason.get(key, 0) + 1
+    def _create(self, name: str, n_axes: int) -> Vehicle:
+        """A new vehicle, with what was announced for its sensors before its first sample."""
+        v = self.vehicles[name] = Vehicle(name, self.config, n_axes)
+        for key in [k for k in self._pending if k[0] == name]:
+            on, alive = self._pending.pop(key)
+            if on is not None:
+                v.presence.announced[key[1]] = on
+            if alive is not None:
+                v.presence.announced_alive[key[1]] = alive
+        return v
+
+    def reject(self, vehicle: str, sensor: str | None, t: float | None, code: Code, reason: str) -> list[Output]:
+        """Record an input that cannot be used (the ingest calls this for unparseable messages)."""
+        self.counters.count(code)
         stamp = t if t is not None and math.isfinite(t) else self._last_time(vehicle)
-        return [Event(vehicle, stamp, "input_rejected", sensor, reason)]
+        return [Event(vehicle, stamp, EventType.INPUT_REJECTED, sensor, reason, code)]
 
     def _last_time(self, vehicle: str) -> float:
         v = self.vehicles.get(vehicle)
@@ -79,85 +124,136 @@ class Engine:
             return 0.0
         return v.last_estimate.t
 
+    def _announce(self, vehicle: str, sensor: str, on: bool | None = None, alive: bool | None = None) -> bool:
+        """Remember a command or liveliness change of a sensor of a vehicle not seen yet (bounded, the
+        oldest forgotten first); False if it changes nothing."""
+        key = (vehicle, sensor)
+        old_on, old_alive = self._pending.get(key, (None, None))
+        new = (old_on if on is None else on, old_alive if alive is None else alive)
+        if new == (old_on, old_alive):
+            return False
+        self._pending[key] = new
+        self._pending.move_to_end(key)
+        while len(self._pending) > self.config.limits.pending:
+            self._pending.popitem(last=False)
+        return True
+
     def command(self, vehicle: str, command: Command) -> list[Output]:
         """An announced schedule change: ``sensor_on``, ``sensor_off`` or ``reset``."""
-        v = self._vehicle(vehicle)
+        v = self.vehicles.get(vehicle)
         t = command.t if command.t is not None and math.isfinite(command.t) else self._last_time(vehicle)
-        if command.type == "reset":
-            self.vehicles[vehicle] = VehicleEstimator(vehicle, self.config)
-            return [Event(vehicle, t, "structure", None, "reset: estimator restarted from its priors")]
-        if command.type in ("sensor_on", "sensor_off"):
-            if not command.sensor:
-                return self.reject(vehicle, None, t, f"{command.type} names no sensor")
-            on = command.type == "sensor_on"
-            track = v.tracks.get(command.sensor)
-            if track is None:  # announced before its first sample: it joins in the commanded state
-                v.announced[command.sensor] = on
-                detail = f"{command.type} announced before its first sample"
-                return [Event(vehicle, t, "structure", command.sensor, detail)]
-            if track.commanded_on == on:
-                return []
-            track.commanded_on = on
-            v.structure_changed()
-            return [Event(vehicle, t, "structure", command.sensor,
-                          f"{command.type} by command; filter uses " + (", ".join(v.sensors_in_use()) or "nothing"))]
-        return self.reject(vehicle, command.sensor, t, f"unknown command {command.type!r}")
+        if command.type == CommandType.RESET:
+            if v is not None:
+                self.vehicles[vehicle] = Vehicle(vehicle, self.config, v.n_axes)
+                self._clock.pop(vehicle, None)
+            return [Event(vehicle, t, EventType.STRUCTURE, None, "reset: estimator restarted from its priors",
+                          Code.RESET)]
+        if command.type not in (CommandType.SENSOR_ON, CommandType.SENSOR_OFF):
+            return self.reject(vehicle, command.sensor, t, Code.UNKNOWN_COMMAND, f"unknown command {command.type!r}")
+        if not command.sensor:
+            return self.reject(vehicle, None, t, Code.NO_SENSOR, f"{command.type} names no sensor")
+        on = command.type == CommandType.SENSOR_ON
+        track = v.presence.tracks.get(command.sensor) if v is not None else None
+        if track is None:  # announced before its first sample: it joins in the commanded state
+            if v is not None:
+                v.presence.announced[command.sensor] = on
+            else:
+                self._announce(vehicle, command.sensor, on=on)
+            return [Event(vehicle, t, EventType.STRUCTURE, command.sensor,
+                          f"{command.type} announced before its first sample", Code.ANNOUNCED)]
+        if track.commanded_on == on:
+            return []
+        track.commanded_on = on
+        v.structure_changed()
+        return [Event(vehicle, t, EventType.STRUCTURE, command.sensor,
+                      f"{command.type} by command; filter uses " + (", ".join(v.presence.in_use) or "nothing"),
+                      Code.COMMAND)]
 
     def sensor_alive(self, vehicle: str, sensor: str, alive: bool, t: float | None = None) -> list[Output]:
         """A sensor's liveliness token appeared or disappeared."""
-        v = self._vehicle(vehicle)
-        track = v.tracks.get(sensor)
+        v = self.vehicles.get(vehicle)
         stamp = t if t is not None else self._last_time(vehicle)
+        kind = EventType.SENSOR_JOINED if alive else EventType.SENSOR_LEFT
+        track = v.presence.tracks.get(sensor) if v is not None else None
         if track is None:  # seen before its first sample: remembered for when it joins
-            if v.announced_alive.get(sensor) == alive:
+            if v is not None:
+                if v.presence.announced_alive.get(sensor) == alive:
+                    return []
+                v.presence.announced_alive[sensor] = alive
+            elif not self._announce(vehicle, sensor, alive=alive):
                 return []
-            v.announced_alive[sensor] = alive
-            return [Event(vehicle, stamp, "sensor_joined" if alive else "sensor_left", sensor,
-                          "liveliness, before its first sample")]
+            return [Event(vehicle, stamp, kind, sensor, "liveliness, before its first sample", Code.LIVELINESS)]
         if track.alive == alive:
             return []
         track.alive = alive
         v.structure_changed()
-        kind = "sensor_joined" if alive else "sensor_left"
-        uses = ", ".join(v.sensors_in_use()) or "nothing"
-        return [Event(vehicle, stamp, kind, sensor, f"liveliness; filter uses {uses}")]
+        uses = ", ".join(v.presence.in_use) or "nothing"
+        return [Event(vehicle, stamp, kind, sensor, f"liveliness; filter uses {uses}", Code.LIVELINESS)]
 
     def remove_sensor(self, vehicle: str, sensor: str, t: float | None = None) -> list[Output]:
         """Remove a sensor's blocks from a vehicle's model, bumplessly (structure change, ch. 12.5)."""
         v = self.vehicles.get(vehicle)
         stamp = t if t is not None else self._last_time(vehicle)
-        if v is None or sensor not in v.tracks:
-            return self.reject(vehicle, sensor, stamp, f"cannot remove unknown sensor {sensor!r}")
+        if v is None or sensor not in v.presence.tracks:
+            return self.reject(vehicle, sensor, stamp, Code.UNKNOWN_SENSOR, f"cannot remove unknown sensor {sensor!r}")
         return v.remove(sensor, stamp)
 
-    def set_params(self, vehicle: str, motion: MotionParams | None = None,
-                   sensors: dict[str, SensorParams] | None = None, t: float | None = None) -> list[Output]:
-        """Hand a vehicle new parameter values (from self-tuning or an operator); bumpless."""
-        return self._vehicle(vehicle).set_params(motion, sensors, t)
+    def set_params(self, vehicle: str, motion: MotionParams | tuple[MotionParams, ...] | None = None,
+                   sensors: dict[str, SensorParams | tuple[SensorParams, ...]] | None = None,
+                   t: float | None = None) -> list[Output]:
+        """Hand a vehicle new parameter values (an operator's); bumpless. Unknown vehicle: nothing."""
+        v = self.vehicles.get(vehicle)
+        return [] if v is None else v.set_params(motion, sensors, t)
 
-    # -- introspection -----------------------------------------------------------------------------
+    def release(self, vehicle: str) -> bool:
+        """Forget a vehicle (idle for long); it starts afresh with its next sample."""
+        self._clock.pop(vehicle, None)
+        return self.vehicles.pop(vehicle, None) is not None
+
+    # -- introspection and persistence ---------------------------------------------------------------
     def state(self, vehicle: str) -> dict:
         """JSON-able current estimate, parameters and structure of one vehicle."""
         v = self.vehicles.get(vehicle)
         return {"vehicle": vehicle, "known": False} if v is None else {"known": True, **v.state()}
 
     def snapshot(self) -> dict:
-        """Plain data of every vehicle (estimates, filters, sensors) and the counters."""
+        """Plain data of every vehicle and the counters; :meth:`restore` resumes from it exactly."""
         return {
+            "version": ENGINE_SNAPSHOT_VERSION,
             "vehicles": {name: v.snapshot() for name, v in self.vehicles.items()},
+            "clock": {name: list(c) for name, c in self._clock.items()},
+            "pending": [[v, s, on, alive] for (v, s), (on, alive) in self._pending.items()],
             "counters": {"accepted": self.counters.accepted, "rejected": self.counters.rejected,
-                         "by_reason": dict(self.counters.by_reason)},
+                         "by_code": {str(k): n for k, n in self.counters.by_code.items()}},
         }
 
+    def restore(self, snap: dict) -> None:
+        """Resume from a :meth:`snapshot` (of an engine with the same configuration): the next outputs
+        are those the snapshotted engine would have given. Raises ValueError if it does not fit."""
+        if snap.get("version") != ENGINE_SNAPSHOT_VERSION:
+            raise ValueError(f"engine snapshot version {snap.get('version')!r}, expected {ENGINE_SNAPSHOT_VERSION}")
+        vehicles = {}
+        for name, vsnap in snap["vehicles"].items():
+            v = Vehicle(name, self.config, int(vsnap["axes"]))
+            v.restore(vsnap)
+            vehicles[name] = v
+        self.vehicles = vehicles
+        self._clock = {name: (c[0], c[1]) for name, c in snap["clock"].items()}
+        self._pending = OrderedDict(((v, s), (on, alive)) for v, s, on, alive in snap["pending"])
+        c = snap["counters"]
+        self.counters = Counters(c["accepted"], c["rejected"], {Code(k): n for k, n in c["by_code"].items()})
 
-def _check_sample(sample: SensorSample) -> str | None:
-    """Checks a sample can fail on its own (the I/O layer's parser makes the same ones)."""
+
+def _check_sample(sample: SensorSample) -> tuple[Code, str] | None:
+    """Checks a sample can fail on its own (the parser makes the same ones; the engine is also fed
+    directly, as a library)."""
     if not math.isfinite(sample.t):
-        return "t is not a finite number"
+        return Code.BAD_TIME, "t is not a finite number"
     if sample.kind not in SENSOR_KINDS:
-        return f"unknown kind {sample.kind!r}"
+        return Code.UNKNOWN_KIND, f"unknown kind {sample.kind!r}"
     if not sample.value:
-        return "empty value"
+        return Code.EMPTY_VALUE, "empty value"
     if not math.isfinite(sum(sample.value)) and not all(math.isfinite(x) for x in sample.value):
-        return "non-finite value"  # (the sum of finite numbers can only overflow, hence the second look)
+        # (the sum of finite numbers can only overflow, hence the second look)
+        return Code.NON_FINITE, "non-finite value"
     return None

@@ -1,270 +1,321 @@
-"""The estimator of one vehicle: an independent estimate per axis (the book's along-track /
-cross-track decoupling, section 2.1), sharing the vehicle's sensors and their bookkeeping.
+"""The conductor of one vehicle: it calls the roles in a fixed order and holds no numerics of its own.
 
-The axes are decoupled problems with the same sensors and parameters, so their error covariances
-are equal: one :class:`ContinuousDiscreteKF` carries one mean per axis and one covariance for all."""
+For every sample the engine accepted:
+
+1. presence: a sensor seen for the first time joins (its error blocks enter the model);
+2. history: a late sample makes the vehicle go back (:mod:`adaptnav.filters.history`), else the state
+   before the sample is kept;
+3. filters: predict every axis to the sample time (:class:`~adaptnav.filters.bank.FilterBank`);
+4. structure policy: judge the sample's innovation (use, leave out, isolate, restore);
+5. filters: update with it, or not;
+6. accuracy indicator: the published variance; the estimate goes out;
+7. tuner and accuracy self-check: the samples that became final, once each, in time order; a
+   parameter proposal is applied bumplessly (``set_params``).
+"""
 
 from __future__ import annotations
 
-import math
-from collections import deque
+from typing import Any
 
-import numpy as np
-
+from adaptnav.accuracy import INDICATORS, AccuracyIndicator, Indication
 from adaptnav.config import EngineConfig
-from adaptnav.filters.kalman import ContinuousDiscreteKF, FilterMark, UpdateResult
-from adaptnav.models.assembly import assemble
+from adaptnav.filters.bank import FilterBank
+from adaptnav.filters.history import Entry, ReorderHistory
+from adaptnav.filters.kalman import UpdateResult
 from adaptnav.models.params import MotionParams, SensorParams
-from adaptnav.structure.presence import SensorTrack
-from adaptnav.types import Estimate, Event, Output, ParamReport, ParamValue, SensorSample
-
-GATE_PERSISTENCE = 3
-"""After this many samples of one sensor in a row beyond the gate, the gate is suspended for it."""
-GATE_REARM = 20
-"""After this many of its samples in a row within the gate, a suspended gate is armed again."""
-
-
-_Step = tuple[float, str, SensorSample, FilterMark, tuple]
-"""A processed sample of the reorder window: (t, sensor, sample, filter state before it, the sensor
-track's timing before it). A plain tuple: one is made for every sample."""
+from adaptnav.models.state import MOTION, ParamState
+from adaptnav.persistence import restore_vehicle, snapshot_vehicle
+from adaptnav.structure import POLICIES, Decision, StructurePolicy
+from adaptnav.structure.mode import steady_mode
+from adaptnav.structure.presence import Presence, SensorTrack
+from adaptnav.tuning import TUNERS, Observation, ParamProposal, Tuner
+from adaptnav.types import Code, Estimate, Event, EventType, Mode, Output, ParamReport, SensorSample
 
 
-class VehicleEstimator:
-    """Routes a vehicle's samples to its filter and produces its outputs."""
+def _uses(presence: Presence) -> str:
+    return ", ".join(presence.in_use) or "nothing"
 
-    def __init__(self, name: str, config: EngineConfig) -> None:
+
+class Vehicle:
+    """One vehicle's estimator: its sensors, parameters, filters and the roles that decide."""
+
+    def __init__(self, name: str, config: EngineConfig, n_axes: int) -> None:
         self.name = name
         self.config = config
         self.axis_names = config.axes_for(name)
-        self.n_axes: int | None = len(self.axis_names) if self.axis_names else None
-        self.motion: MotionParams = config.motion_for(name)
-        self.tracks: dict[str, SensorTrack] = {}
-        self.announced: dict[str, bool] = {}
-        """sensor_on/sensor_off commands for sensors that have not sent a sample yet."""
-        self.announced_alive: dict[str, bool] = {}
-        """Liveliness of sensors that have not sent a sample yet."""
-        self.filter: ContinuousDiscreteKF | None = None
+        self.n_axes = n_axes
+        self.presence = Presence()
+        self.params = ParamState.uniform(config.motion_for(name), n_axes, config.motion_source(name))
+        self.bank: FilterBank | None = None
+        self.history = ReorderHistory(config.reorder_window)
+        self.policy: StructurePolicy = POLICIES[config.structure].from_config(name, config)
+        self.tuner: Tuner = TUNERS[config.tuning].from_config(name, config)
+        self.indicator: AccuracyIndicator = INDICATORS[config.accuracy].from_config(name, config)
         self.seq = 0
         self.last_estimate: Estimate | None = None
         self._next_params_t: float | None = None
-        self._in_use: tuple[str, ...] = ()
-        self._hv = np.zeros(0)
-        self._steady_mode = "memory"
-        self._history: deque[_Step] = deque()
-        """The samples of the reorder window with the filter state before each, oldest first."""
-        self._rewind_floor = -math.inf
-        """No sample older than this can be taken in its time order any more."""
+        self._steady = Mode.MEMORY
+        self._proposal: ParamProposal | None = None
+        """A proposal made while samples were finalised by a change of the model, applied next."""
 
     # -- structure ---------------------------------------------------------------------------------
-    def _rebuild(self) -> None:
-        """Assemble the model for the current sensor set and hand it to every axis filter bumplessly."""
-        model = assemble(self.motion, {name: tr.params for name, tr in self.tracks.items()})
-        if self.filter is None:
-            self.filter = ContinuousDiscreteKF(model, signals=self.n_axes or 1)
+    def _rebuild(self) -> list[Output]:
+        """Hand the filters the model of the current sensors and parameters, bumplessly; no going back
+        across it. Returns what finalising the history said."""
+        if self.bank is None:
+            self.bank = FilterBank(self.params)
+            final: list[Entry] = []
         else:
-            self.filter.set_model(model)
-        assert model.states[0] == "s", "the coordinate is state 0 of every model"
-        self._hv = model.velocity
-        self._forget_history(self.filter.t)  # no going back across a change of the model
+            self.bank.rebuild(self.params)
+            final = self.history.clear(self.bank.t)
         self.structure_changed()
-
-    def _forget_history(self, t: float | None) -> None:
-        self._history.clear()
-        if t is not None:
-            self._rewind_floor = max(self._rewind_floor, t)
+        return self._finalize(final, apply=False)
 
     def structure_changed(self) -> None:
         """Call after a sensor joins, is switched, or its liveliness changes."""
-        self._in_use = tuple(name for name, tr in self.tracks.items() if tr.in_use)
-        kinds = {self.tracks[s].kind for s in self._in_use}
-        self._steady_mode = "memory" if not kinds else "normal" if "position" in kinds else "dead_reckoning"
+        self.presence.update()
+        self._steady = steady_mode(self.presence.kinds_in_use())
 
     def join(self, sensor: str, kind: str, t: float) -> list[Output]:
         """A sensor seen for the first time: add its error blocks to the model (its configured kind
         wins over the sample's)."""
-        params = self.config.sensor_for(self.name, sensor, kind)
-        kind = params.kind
-        alive = self.announced_alive.pop(sensor, None)
-        self.tracks[sensor] = SensorTrack(sensor, params, commanded_on=self.announced.pop(sensor, True), alive=alive)
-        self._rebuild()
-        events: list[Output] = []
-        if alive is None:  # no liveliness token announced it before
-            events.append(Event(self.name, t, "sensor_joined", sensor, f"{kind} sensor, sigma2={params.sigma2:g}"))
-        events.append(Event(self.name, t, "structure", sensor, "filter uses " + (", ".join(self._in_use) or "nothing")))
-        return events
+        params, source = self.config.sensor_source(self.name, sensor, kind)
+        announced_alive = sensor in self.presence.announced_alive
+        self.presence.join(sensor, params.kind, params.period)
+        self.params = self.params.with_sensor(sensor, params, source)
+        outputs: list[Output] = []
+        if not announced_alive:
+            outputs.append(Event(self.name, t, EventType.SENSOR_JOINED, sensor,
+                                 f"{params.kind} sensor, sigma2={params.sigma2:g}", Code.FIRST_SAMPLE))
+        outputs += self._rebuild()
+        outputs.append(Event(self.name, t, EventType.STRUCTURE, sensor, f"filter uses {_uses(self.presence)}",
+                             Code.FIRST_SAMPLE))
+        return outputs
 
     def remove(self, sensor: str, t: float) -> list[Output]:
         """Take a sensor's blocks out of the model (its error states are marginalised out); it joins
         again, from its priors, with its next sample."""
-        del self.tracks[sensor]
-        self._rebuild()
-        return [Event(self.name, t, "structure", sensor,
-                      "removed from the model; filter uses " + (", ".join(self._in_use) or "nothing"))]
-
-    def set_params(self, motion: MotionParams | None = None, sensors: dict[str, SensorParams] | None = None,
-                   t: float | None = None, reason: str = "new parameters") -> list[Output]:
-        """Retune: new parameter values take effect from the next sample, without a jump of the state."""
-        if motion is not None:
-            self.motion = motion
-        for name, params in (sensors or {}).items():
-            if name in self.tracks:
-                self.tracks[name].params = params
-        if self.filter is not None:
-            self._rebuild()
-        stamp = t if t is not None else (self.filter.t if self.filter is not None and self.filter.t else 0.0)
-        return [Event(self.name, stamp, "retune", None, reason), self.param_report(stamp)]
-
-    def sensors_in_use(self) -> tuple[str, ...]:
-        return self._in_use
-
-    def mode(self) -> str:
-        """``normal`` with a position sensor in use, ``dead_reckoning`` with only velocity or inertial
-        ones, ``memory`` with none (ch. 5), ``initializing`` while the coordinate is still diffuse."""
-        f = self.filter
-        if self._in_use and f is not None and f.Pinf is not None and f.is_diffuse(f.model.position):
-            return "initializing"
-        return self._steady_mode
-
-    # -- data --------------------------------------------------------------------------------------
-    def process(self, sensor: str, sample: SensorSample, gate: float | None) -> list[Output]:
-        """Predict every axis to the sample time and update with it; returns the estimate and events."""
-        track = self.tracks[sensor]
-        t = sample.t
-        events: list[Output] = []
-        f = self.filter
-        assert f is not None
-        window = self.config.reorder_window
-        if f.t is not None and t < f.t:
-            if window > 0.0 and t >= self._rewind_floor:
-                return self._reorder(sensor, sample, gate)
-            # Too late to go back: taken at the current time (the prediction below does nothing).
-            events.append(Event(self.name, t, "alarm", sensor,
-                                f"{f.t - t:.3g} s older than the newest sample: taken at the current time"))
-            self._forget_history(f.t)
-        elif f.t is not None and t - f.t > self.config.max_gap:
-            events.append(self.restart(t, f"a gap of {t - f.t:.3g} s in the data"))
-            f = self.filter
-        elif window > 0.0:
-            history = self._history
-            history.append((t, sensor, sample, f.mark(), track.timing()))
-            while history[0][0] < t - window:
-                self._rewind_floor = history.popleft()[0]
-        f.predict(t)
-        if track.in_use:
-            m = f.model.measurements[sensor]
-            interval = track.interval(t)
-            usable = interval is not None and interval > 0.0
-            # An isolated outlier is left out; innovations that stay beyond the gate mean the model
-            # (or the sensor) is wrong, and the filter must follow the data rather than drift away.
-            use_gate = None if track.gate_suspended else gate
-            res = None
-            if m.integrator is not None:
-                if usable:
-                    res = f.update(m.h, np.asarray(sample.value) * interval, 0.0, use_gate)
-                f.reset_state(m.integrator)
-            elif usable:
-                res = f.update(m.h, np.asarray(sample.value), m.sigma2 / interval, use_gate)
-            if res is not None and gate is not None and not res.diffuse and (
-                track.gated_in_row or track.gate_suspended or res.worst * res.worst > gate * gate * res.variance
-            ):
-                events += self._follow_gate(track, res, gate, t)
-        track.accept(t)
-        outputs: list[Output] = [self.estimate(t), *events]
-        if self._next_params_t is None or sample.t >= self._next_params_t:
-            outputs.append(self.param_report(sample.t))
+        self.presence.remove(sensor)
+        self.params = self.params.without_sensor(sensor)
+        outputs = self._rebuild()
+        outputs.append(Event(self.name, t, EventType.STRUCTURE, sensor,
+                             f"removed from the model; filter uses {_uses(self.presence)}", Code.REMOVED))
         return outputs
 
-    def _reorder(self, sensor: str, sample: SensorSample, gate: float | None) -> list[Output]:
+    def set_params(self, motion: MotionParams | tuple[MotionParams, ...] | None = None,
+                   sensors: dict[str, SensorParams | tuple[SensorParams, ...]] | None = None,
+                   t: float | None = None, reason: str = "new parameters", source: str = "config",
+                   se: dict[tuple[str, str], tuple[float, ...]] | None = None,
+                   n: dict[tuple[str, str], int] | None = None, evidence: dict[str, Any] | None = None,
+                   code: Code = Code.PARAMS) -> list[Output]:
+        """Retune: new parameter values (one for every axis, or a tuple per axis) take effect from the
+        next sample, without a jump of the state."""
+        axes = self.n_axes
+        per_axis = self.params.sensors
+        sources = dict(self.params.sources)
+        new_se = dict(self.params.se)
+        new_n = dict(self.params.n)
+        names: list[str] = []
+        new_motion = self.params.motion
+        if motion is not None:
+            new_motion = motion if isinstance(motion, tuple) else (motion,) * axes
+            sources[MOTION] = source
+            names.append(MOTION)
+        new_sensors = dict(per_axis)
+        for name, p in (sensors or {}).items():
+            if name in new_sensors:
+                new_sensors[name] = p if isinstance(p, tuple) else (p,) * axes
+                sources[name] = source
+                names.append(name)
+        for owner in names:
+            for key in [k for k in new_se if k[0] == owner]:
+                del new_se[key]
+            for key in [k for k in new_n if k[0] == owner]:
+                del new_n[key]
+        new_se.update(se or {})
+        new_n.update(n or {})
+        self.params = ParamState(new_motion, new_sensors, new_se, new_n, sources)
+        outputs: list[Output] = []
+        if self.bank is not None:
+            outputs += self._rebuild()
+        stamp = t if t is not None else (self.bank.t if self.bank is not None and self.bank.t else 0.0)
+        outputs += [Event(self.name, stamp, EventType.RETUNE, None, reason, code, evidence),
+                    self.param_report(stamp)]
+        return outputs
+
+    def mode(self) -> Mode:
+        """``initializing`` while a coordinate in use is still diffuse, else the structure's mode."""
+        if self.presence.in_use and self.bank is not None and self.bank.position_diffuse():
+            return Mode.INITIALIZING
+        return self._steady
+
+    # -- data --------------------------------------------------------------------------------------
+    def take(self, sensor: str, sample: SensorSample) -> list[Output]:
+        """One accepted sample: the estimate right after it, and what happened on the way."""
+        outputs: list[Output] = []
+        if sensor not in self.presence.tracks:
+            outputs += self.join(sensor, sample.kind, sample.t)
+        track = self.presence.tracks[sensor]
+        if track.kind != sample.kind:
+            return outputs + self._take_unusable(track, sample, f"kind {sample.kind!r}, sensor is {track.kind!r}")
+        bank = self.bank
+        assert bank is not None
+        t = sample.t
+        events: list[Output] = []
+        entry = Entry(t, sensor, sample, None)
+        final_now = True
+        if bank.t is not None and t < bank.t:
+            if self.history.can_reorder(t):
+                return outputs + self._reorder(sensor, sample)
+            # Too late to go back: taken at the current time (the prediction does nothing).
+            events.append(Event(self.name, t, EventType.ALARM, sensor,
+                                f"{bank.t - t:.3g} s older than the newest sample: taken at the current time",
+                                Code.LATE))
+            final = self.history.clear(bank.t)
+        elif bank.t is not None and t - bank.t > self.config.max_gap:
+            events.append(self.restart(t, f"a gap of {t - bank.t:.3g} s in the data"))
+            final = self.history.clear(t)
+        elif self.history.enabled:
+            entry.mark = self._mark(sensor)
+            final = self.history.record(entry)
+            final_now = False
+        else:
+            final = []
+        estimate, judged = self._step(track, sample, entry)
+        outputs.append(estimate)
+        outputs += events
+        outputs += judged
+        if self._next_params_t is None or t >= self._next_params_t:
+            outputs.append(self.param_report(t))
+        if final_now:
+            final.append(entry)
+        if final:
+            outputs += self._finalize(final)
+        return outputs
+
+    def _mark(self, sensor: str) -> tuple:
+        """The state that taking a sample of ``sensor`` changes, to go back to."""
+        assert self.bank is not None
+        return self.bank.mark(), self.presence.tracks[sensor].timing(), self.policy.mark(sensor)
+
+    def _rewind(self, later: list[Entry]) -> None:
+        """Go back to the state before the first of ``later``."""
+        assert self.bank is not None
+        self.bank.rewind(later[0].mark[0])
+        for e in reversed(later):
+            _, timing, policy_mark = e.mark
+            self.presence.tracks[e.sensor].restore_timing(timing)
+            self.policy.rewind(e.sensor, policy_mark)
+
+    def _step(self, track: SensorTrack, sample: SensorSample, entry: Entry) -> tuple[Estimate, list[Output]]:
+        """Predict, judge, update; the estimate and the policy's events."""
+        bank = self.bank
+        assert bank is not None
+        t = sample.t
+        sensor = track.name
+        bank.predict(t)
+        events: list[Output] = []
+        results: tuple[UpdateResult, ...] = ()
+        used = False
+        if track.in_use:
+            interval = track.interval(t)
+            if interval is not None and interval > 0.0:
+                innovations = bank.innovate(sensor, sample.value, interval)
+                verdict = self.policy.judge(sensor, sample, innovations, self.presence)
+                decision = verdict.decision
+                if decision is Decision.USE or decision is Decision.RESTORE:
+                    results = bank.apply(innovations)
+                    used = True
+                else:
+                    results = bank.skip(innovations)
+                if decision is Decision.ISOLATE or decision is Decision.RESTORE:
+                    track.isolated = decision is Decision.ISOLATE
+                    self.structure_changed()
+                events += verdict.events
+            if bank.integrated(sensor):
+                bank.restart_integrator(sensor)
+        track.accept(t)
+        entry.result = (results, used)
+        return self.estimate(t), events
+
+    def _reorder(self, sensor: str, sample: SensorSample) -> list[Output]:
         """A sample older than the newest one processed, within the reorder window: go back to just
         before the first later sample, take this one, then the later ones again. Only this sample's
         outputs are returned; the later samples' estimates were published already."""
-        f = self.filter
-        assert f is not None
-        history = self._history
-        later: list[_Step] = []
-        while history and history[-1][0] > sample.t:
-            later.append(history.pop())
-        later.reverse()
-        f.rewind(later[0][3])
-        for _, name, _, _, timing in reversed(later):
-            self.tracks[name].restore_timing(timing)
-        outputs = self.process(sensor, sample, gate)
+        later = self.history.take_later(sample.t)
+        self._rewind(later)
+        outputs = self.take(sensor, sample)
         published = self.seq, self.last_estimate, self._next_params_t
-        for _, name, again, _, _ in later:
-            self.process(name, again, gate)
+        for e in later:
+            again = Entry(e.t, e.sensor, e.sample, self._mark(e.sensor))
+            outputs += self._finalize(self.history.record(again), apply=False)
+            self._step(self.presence.tracks[e.sensor], e.sample, again)
         self.seq, self.last_estimate, self._next_params_t = published
         return outputs
 
-    def _follow_gate(self, track: SensorTrack, res: UpdateResult, gate: float, t: float) -> list[Output]:
-        """Count a sensor's samples beyond the gate: report an outlier; suspend the gate for a sensor
-        whose innovations stay beyond it, and re-arm it once they fit again for a while."""
-        if res.variance <= 0.0:
-            return []
-        fits = abs(res.normalized) <= gate
-        if track.gate_suspended:
-            track.fits_in_row = track.fits_in_row + 1 if fits else 0
-            if track.fits_in_row < GATE_REARM:
-                return []
-            track.gate_suspended, track.gated_in_row = False, 0
-            return [Event(self.name, t, "recovered", track.name, f"innovations fit again: outliers beyond {gate:g} "
-                          "sigma are left out again")]
-        if fits:
-            track.gated_in_row = 0
-            return []
-        track.gated_in_row += 1
-        detail = f"innovation {res.normalized:+.1f} sigma, sample not used"
-        if track.gated_in_row >= GATE_PERSISTENCE:
-            track.gate_suspended, track.fits_in_row = True, 0
-            detail += (f"; {GATE_PERSISTENCE} in a row beyond {gate:g} sigma: the sensor or its parameters are "
-                       "wrong, its samples are used whatever their innovation until they fit again")
-        return [Event(self.name, t, "alarm", track.name, detail)]
-
     def restart(self, t: float, why: str) -> Event:
-        """Start the filter again from the priors (the sensors and their bookkeeping stay)."""
-        assert self.filter is not None
-        self._forget_history(t)
-        self.filter = ContinuousDiscreteKF(self.filter.model, signals=self.filter.signals)
-        for track in self.tracks.values():
+        """Start the filters again from the priors (the sensors and their bookkeeping stay)."""
+        assert self.bank is not None
+        self.bank.restart()
+        for track in self.presence.tracks.values():
             track.last_t = None
-        return Event(self.name, t, "structure", None, f"{why}: estimator restarted from its priors")
+        return Event(self.name, t, EventType.STRUCTURE, None, f"{why}: estimator restarted from its priors", Code.GAP)
 
-    def process_unusable(self, sensor: str, sample: SensorSample, why: str) -> list[Output]:
+    def _take_unusable(self, track: SensorTrack, sample: SensorSample, why: str) -> list[Output]:
         """A well-formed sample the filter must not use: predict only, estimate, and an alarm the
         first time it happens to this sensor."""
-        track = self.tracks[sensor]
-        assert self.filter is not None
-        self._forget_history(self.filter.t)
-        self.filter.predict(sample.t)
+        assert self.bank is not None
+        final = self.history.clear(self.bank.t)
+        self.bank.predict(sample.t)
         track.accept(sample.t)
         outputs: list[Output] = [self.estimate(sample.t)]
         if not track.unusable_reported:
             track.unusable_reported = True
-            outputs.append(Event(self.name, sample.t, "alarm", sensor, f"{why}: its samples are not used"))
+            outputs.append(Event(self.name, sample.t, EventType.ALARM, track.name, f"{why}: its samples are not used",
+                                 Code.KIND_MISMATCH))
+        return outputs + self._finalize(final)
+
+    # -- final samples: the tuner and the accuracy self-check --------------------------------------
+    def _finalize(self, entries: list[Entry], apply: bool = True) -> list[Output]:
+        """Hand the final samples to the tuner and the accuracy indicator, once each, in time order;
+        apply the tuner's last proposal (or keep it for the next sample when ``apply`` is False)."""
+        outputs: list[Output] = []
+        if not entries and (self._proposal is None or not apply):
+            return outputs
+        assert self.bank is not None
+        groups = tuple(self.bank.groups)
+        for e in entries:
+            results, used = e.result if e.result is not None else ((), False)
+            track = self.presence.tracks.get(e.sensor)
+            kind = track.kind if track is not None else e.sample.kind
+            observation = Observation(e.sensor, kind, e.sample, results, groups, used)
+            proposal = self.tuner.observe(observation, self.params)
+            if proposal is not None:
+                self._proposal = proposal
+            outputs += self.indicator.observe(observation, self.params)
+        if apply and self._proposal is not None:
+            p, self._proposal = self._proposal, None
+            t = entries[-1].t if entries else self.bank.t
+            outputs += self.set_params(p.motion, dict(p.sensors or {}), t, p.reason or "learned parameters",
+                                       "learned", dict(p.se or {}), dict(p.n or {}), p.evidence)
         return outputs
 
+    # -- outputs -----------------------------------------------------------------------------------
     def estimate(self, t: float) -> Estimate:
-        assert self.filter is not None
-        pos, vel, var_pos, var_vel = self.filter.position_velocity(self._hv)
-        n = len(pos)
+        assert self.bank is not None
+        pos, vel, var_pos, var_vel = self.bank.estimate()
+        mode = self.mode()
+        indication = self.indicator.indicate(self.bank, self.params, mode, Indication(var_pos, var_vel))
         self.seq += 1
-        est = Estimate(self.name, t, self.seq, tuple(pos), tuple(vel), (var_pos,) * n, (var_vel,) * n,
-                       self._in_use, self.mode())
+        est = Estimate(self.name, t, self.seq, pos, vel, indication.var_position, indication.var_velocity,
+                       self.presence.in_use, mode, indication.extras)
         self.last_estimate = est
         return est
 
     def param_report(self, t: float) -> ParamReport:
-        """The parameters in use: configured priors (standard error 0 means 'not estimated')."""
+        """The parameters in use, with their standard errors (0: not estimated)."""
         self._next_params_t = t + self.config.params_interval
-        m = self.motion
-        motion = {"C2": ParamValue(m.C2, 0.0), "beta": ParamValue(m.beta, 0.0)}
-        if m.has_acceleration:
-            motion |= {"A2": ParamValue(m.A2, 0.0), "alpha": ParamValue(m.alpha, 0.0)}
-        sensors = {
-            name: {"sigma2": ParamValue(tr.params.sigma2, 0.0), "B2": ParamValue(tr.params.B2, 0.0),
-                   "gamma": ParamValue(tr.params.gamma, 0.0)}
-            for name, tr in self.tracks.items()
-        }
-        return ParamReport(self.name, t, motion, sensors, source="prior")
+        return self.params.report(self.name, t)
 
     # -- introspection -----------------------------------------------------------------------------
     def state(self) -> dict:
@@ -277,15 +328,20 @@ class VehicleEstimator:
                 "var_position": list(est.var_position), "var_velocity": list(est.var_velocity),
                 "sensors": list(est.sensors), "mode": est.mode,
             },
-            "motion": self.motion.model_dump(),
+            "motion": [m.model_dump() for m in self.params.motion],
             "sensors": {
-                name: {"params": tr.params.model_dump(), "in_use": tr.in_use, "commanded_on": tr.commanded_on,
-                       "alive": tr.alive, "samples": tr.samples, "last_t": tr.last_t}
-                for name, tr in self.tracks.items()
+                name: {"params": [p.model_dump() for p in self.params.sensors[name]], "in_use": tr.in_use,
+                       "commanded_on": tr.commanded_on, "alive": tr.alive, "isolated": tr.isolated,
+                       "samples": tr.samples, "last_t": tr.last_t}
+                for name, tr in self.presence.tracks.items()
             },
-            "states": list(self.filter.model.states) if self.filter else [],
+            "states": list(self.bank.states) if self.bank else [],
             "mode": self.mode(),
         }
 
     def snapshot(self) -> dict:
-        return {**self.state(), "filter": None if self.filter is None else self.filter.snapshot(), "seq": self.seq}
+        """Plain data of everything the vehicle knows; :meth:`restore` on a new vehicle resumes exactly."""
+        return snapshot_vehicle(self)
+
+    def restore(self, snap: dict) -> None:
+        restore_vehicle(self, snap)

@@ -4,7 +4,7 @@
     python dashboards/blueprint.py --vehicle v1 --axis along --axis cross -o adaptnav.rbl
     rerun run.rrd adaptnav.rbl
 
-The layout itself lives in the package (:mod:`adaptnav.io.rerun_blueprint`), so the daemon and
+The layout itself lives in the package (:mod:`adaptnav.io.rerun.blueprint`), so the daemon and
 the demo embed the same dashboard in every ``.rrd`` they write; this script exports it for
 recordings made elsewhere or for a viewer that should start with it.
 """
@@ -15,7 +15,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from adaptnav.io.rerun_blueprint import build_blueprint, save_blueprint
+from adaptnav.io.rerun.blueprint import build_blueprint, save_blueprint
 from adaptnav.sim import load_scenario
 
 __all__ = ["build_blueprint", "main", "save_blueprint"]

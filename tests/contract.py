@@ -14,9 +14,9 @@ from pathlib import Path
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
-from adaptnav.io.mcap_io import RecordingWriter, seconds_to_ns
+from adaptnav.io.mcap.recording import RecordingWriter, seconds_to_ns
 from adaptnav.sim import load_scenario, simulate
-from adaptnav.sim.cli import write_simulation
+from adaptnav.apps.simulate import write_simulation
 
 REPO = Path(__file__).resolve().parents[1]
 WIRE_CHECK = REPO.parent / "shared" / "tools" / "wire_check.py"

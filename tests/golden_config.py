@@ -1,5 +1,5 @@
 """The replay the golden test pins: today's behaviour of every role."""
-from adaptnav.io.replay import replay
+from adaptnav.apps.replay import replay
 
 
 def golden_replay(inp, out):

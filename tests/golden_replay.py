@@ -15,16 +15,19 @@ GOLDEN = Path(__file__).parent / "golden" / "replay.json"
 
 def output_digests(path) -> dict[str, dict]:
     """Per output kind (estimate, params, event): message count and the SHA-256 of every
-    (topic, log_time, payload) in log-time order. An event counts by its wire-v1 fields (t, type,
-    sensor, detail), so that optional fields added to events (``code``) leave it as it was."""
+    (topic, log_time, payload) in log-time order, each payload as canonical JSON (keys sorted, numbers
+    as Python writes them: the same numbers whatever the encoder's way of writing exponents). An
+    event counts by its wire-v1 fields (t, type, sensor, detail), so that optional fields added to
+    events (``code``) leave it as it was."""
     hashes: dict[str, hashlib._Hash] = defaultdict(hashlib.sha256)
     counts: dict[str, int] = defaultdict(int)
     for topic, log_time, data in _messages(path):
         kind = topic.rsplit("/", 1)[-1]
         h = hashes[kind]
+        message = json.loads(data)
         if kind == "event":
-            event = json.loads(data)
-            data = json.dumps([event["t"], event["type"], event["sensor"], event["detail"]]).encode()
+            message = [message["t"], message["type"], message["sensor"], message["detail"]]
+        data = json.dumps(message, sort_keys=True).encode()
         h.update(topic.encode() + b"\0" + str(log_time).encode() + b"\0" + data + b"\n")
         counts[kind] += 1
     return {kind: {"count": counts[kind], "sha256": hashes[kind].hexdigest()} for kind in sorted(hashes)}

@@ -12,8 +12,8 @@ import pytest
 from scipy.stats import chi2
 
 from adaptnav.accuracy import calibration
-from adaptnav.accuracy.evaluate import run_against_truth
-from adaptnav.accuracy.metrics import TWO_SIGMA_COVERAGE
+from adaptnav.evaluation.tracks import run_against_truth
+from adaptnav.evaluation.metrics import TWO_SIGMA_COVERAGE
 from adaptnav.engine import Engine
 from adaptnav.sim import load_scenario, simulate
 

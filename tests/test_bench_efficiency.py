@@ -3,7 +3,7 @@ both know the true parameters, and mistuned priors lose efficiency."""
 
 import pytest
 
-from adaptnav.bench.efficiency import efficiency_rows
+from adaptnav.apps.bench.efficiency import efficiency_rows
 
 
 def test_engine_with_true_priors_is_the_ideal_filter_and_mistuning_costs():

@@ -8,7 +8,7 @@ import sys
 import pytest
 from contract import WIRE_CHECK, record_scenario, wire_contract_problems
 
-from adaptnav.io.replay import replay
+from adaptnav.apps.replay import replay
 from adaptnav.sim import builtin_scenarios
 
 @pytest.mark.parametrize("salted", [False, True], ids=["clean", "salted"])

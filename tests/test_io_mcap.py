@@ -9,7 +9,7 @@ from contract import write_raw
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
-from adaptnav.io.mcap_io import (
+from adaptnav.io.mcap.recording import (
     METADATA_NAME,
     RecordedMessage,
     RecordingError,

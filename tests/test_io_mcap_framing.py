@@ -16,7 +16,7 @@ from mcap.records import Chunk, Message
 from mcap.stream_reader import breakup_chunk
 from mcap.writer import CompressionType, Writer
 
-from adaptnav.io.mcap_framing import ChunkedWriter, RecordedMessage, chunk_messages, chunk_records
+from adaptnav.io.mcap.framing import ChunkedWriter, RecordedMessage, chunk_messages, chunk_records
 
 LIBRARY_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "": CompressionType.NONE}
 RERUN = Path(sys.executable).with_name("rerun")

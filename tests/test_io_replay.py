@@ -17,13 +17,13 @@ import pytest
 from contract import REPO, WIRE_CHECK, _messages, wire_contract_problems, write_raw
 from mcap.reader import make_reader
 
-from adaptnav.cli import main as cli_main
+from adaptnav.apps.cli import main as cli_main
 from adaptnav.engine import Engine
 from adaptnav.io import replay as replay_module
-from adaptnav.io.mcap_io import RecordingWriter, read_recording, seconds_to_ns
+from adaptnav.io.mcap.recording import RecordingWriter, read_recording, seconds_to_ns
 from adaptnav.io.messages import encode_command, encode_estimate, encode_event, encode_sample, encode_truth
-from adaptnav.io.progress import track
-from adaptnav.io.replay import ReplayStats, replay, replay_messages
+from adaptnav.apps.progress import track
+from adaptnav.apps.replay import ReplayStats, replay, replay_messages
 from adaptnav.types import Command, Estimate, Event, SensorSample, Truth
 
 # ---------------------------------------------------------------- recordings
@@ -163,7 +163,7 @@ def test_axes_metadata_is_carried_to_the_output(clean_run):
 def test_a_replay_in_another_process_with_another_hash_seed_is_byte_identical(clean_run, tmp_path):
     inp, first = clean_run
     (tmp_path / "engine.toml").write_text(CONFIG)
-    command = [sys.executable, "-m", "adaptnav.cli", "replay", str(inp), "-o", str(tmp_path / "other.mcap"),
+    command = [sys.executable, "-m", "adaptnav.apps.cli", "replay", str(inp), "-o", str(tmp_path / "other.mcap"),
                "--config", str(tmp_path / "engine.toml")]
     result = subprocess.run(command, capture_output=True, text=True, timeout=120, cwd=REPO,
                             env={"PYTHONPATH": str(REPO), "PYTHONHASHSEED": "12345"})
@@ -422,7 +422,7 @@ def test_an_unwritable_output_exits_1(tmp_path, capsys):
 def test_the_console_command_reports_in_one_line(tmp_path):
     inp = tmp_path / "in.mcap"
     inp.write_text("hello")
-    command = [sys.executable, "-m", "adaptnav.cli", "replay", str(inp), "-o", str(tmp_path / "o")]
+    command = [sys.executable, "-m", "adaptnav.apps.cli", "replay", str(inp), "-o", str(tmp_path / "o")]
     result = subprocess.run(command, capture_output=True, text=True, timeout=120, cwd=REPO,
                             env={"PYTHONPATH": str(REPO)})
     assert result.returncode == 1 and result.stdout == ""

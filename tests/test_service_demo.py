@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from adaptnav.io.demo import position_accuracy, run_demo
+from adaptnav.apps.demo import position_accuracy, run_demo
 from adaptnav.sim import TruthTrack, load_scenario, simulate
 from adaptnav.types import Estimate
 

@@ -15,7 +15,7 @@ from pathlib import Path
 from rerun.chunk import RrdReader
 
 from adaptnav.config import EngineConfig
-from adaptnav.io.zenoh_config import check_loopback_endpoint
+from adaptnav.io.zenoh.config import check_loopback_endpoint
 
 REPO = Path(__file__).resolve().parents[1]
 SERVICES = REPO / "services"
@@ -49,7 +49,7 @@ def test_unit_runs_serve_on_loopback_with_the_example_config() -> None:
     argv[argv.index(listen)] = free = _free_endpoint()
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "adaptnav.cli", *argv], env=env, stderr=subprocess.PIPE, text=True
+        [sys.executable, "-m", "adaptnav.apps.cli", *argv], env=env, stderr=subprocess.PIPE, text=True
     )
     try:
         assert proc.stderr is not None

@@ -11,9 +11,9 @@ import rerun.blueprint as rrb
 from rerun.chunk import RrdReader
 
 from adaptnav.engine import Engine
-from adaptnav.io.mcap_io import seconds_to_ns
-from adaptnav.io.rerun_blueprint import build_blueprint, save_blueprint
-from adaptnav.io.rerun_log import RerunLogger, band
+from adaptnav.io.mcap.recording import seconds_to_ns
+from adaptnav.io.rerun.blueprint import build_blueprint, save_blueprint
+from adaptnav.io.rerun.log import RerunLogger, band
 from adaptnav.types import Estimate, Event, ParamReport, SensorSample, Truth
 
 T0 = 1_765_000_000.123456789  # an epoch time: float seconds carry it to about 0.2 µs only

@@ -21,11 +21,11 @@ import zenoh
 from contract import wire_contract_problems
 
 from adaptnav.engine import Engine
-from adaptnav.io.daemon import Daemon
-from adaptnav.io.mcap_io import RecordingWriter, read_recording, seconds_to_ns
-from adaptnav.io.replay import replay
-from adaptnav.io.sensor_publisher import SimPublisher
-from adaptnav.io.zenoh_config import (
+from adaptnav.io.zenoh.daemon import Daemon
+from adaptnav.io.mcap.recording import RecordingWriter, read_recording, seconds_to_ns
+from adaptnav.apps.replay import replay
+from adaptnav.io.zenoh.publisher import SimPublisher
+from adaptnav.io.zenoh.config import (
     check_loopback_endpoint,
     client_config,
     open_session,
@@ -383,7 +383,7 @@ def test_port_in_use_fails_loudly(daemon: Daemon, endpoint: str) -> None:
 def _serve(*args: str) -> subprocess.Popen[str]:
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     return subprocess.Popen(
-        [sys.executable, "-m", "adaptnav.cli", "serve", *args],
+        [sys.executable, "-m", "adaptnav.apps.cli", "serve", *args],
         cwd=REPO,
         env=env,
         stderr=subprocess.PIPE,

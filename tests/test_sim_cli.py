@@ -4,11 +4,11 @@ import json
 from argparse import Namespace
 from collections import Counter
 
-from adaptnav.cli import main
-from adaptnav.io.mcap_io import read_recording, recording_axes, seconds_to_ns
+from adaptnav.apps.cli import main
+from adaptnav.io.mcap.recording import read_recording, recording_axes, seconds_to_ns
 from adaptnav.io.messages import decode_truth, parse_command, parse_sample
 from adaptnav.sim import builtin_scenarios, load_scenario, simulate
-from adaptnav.sim.cli import run_simulate
+from adaptnav.apps.simulate import run_simulate
 
 
 def _args(**kw):

@@ -6,7 +6,7 @@ import re
 
 import pytest
 
-from adaptnav.cli import main
+from adaptnav.apps.cli import main
 from adaptnav.synthesis.spec import parse_motion, parse_sensor, parse_sensors
 
 

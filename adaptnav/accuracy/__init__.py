@@ -1,5 +1,10 @@
-"""Automatic accuracy indication (book section 12.6): how honest the published variances are."""
+"""Automatic accuracy indication (book section 12.6): the predicted error variance published with
+every estimate, behind the accuracy seam (:mod:`.seam`)."""
 
-from adaptnav.accuracy.metrics import Calibration, calibration
+from adaptnav.accuracy.covariance import CovarianceIndicator
+from adaptnav.accuracy.seam import AccuracyIndicator, Indication
 
-__all__ = ["Calibration", "calibration"]
+INDICATORS = {"covariance": CovarianceIndicator}
+"""Accuracy indicators by the name the configuration gives (``accuracy = "covariance"``)."""
+
+__all__ = ["INDICATORS", "AccuracyIndicator", "CovarianceIndicator", "Indication"]

@@ -17,7 +17,6 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -38,16 +37,41 @@ side of the diagonal); every this many predictions the covariance is symmetrised
 exactly symmetric."""
 
 
-@dataclass(frozen=True, slots=True)
-class UpdateResult:
-    """What one scalar update did: the innovations (one per signal), their variance, whether applied."""
+class Innovation(NamedTuple):
+    """A measurement compared with its prediction, before the update is applied.
+
+    ``innovation`` holds one value per signal (z - h x), ``variance`` its predicted variance
+    h P h' + r (the same for every signal), ``PH`` = P h. A ``diffuse`` innovation observes a
+    direction nothing has observed yet (its true variance is infinite; ``variance`` is then the
+    finite part and ``PH`` is P_inf h): it is always applied."""
 
     innovation: np.ndarray
     variance: float
+    PH: np.ndarray
+    h: np.ndarray
+    r: float
+    diffuse: bool
+    worst: float
+    """The innovation of largest magnitude over the signals (0 for a diffuse one)."""
+
+    @property
+    def normalized(self) -> float:
+        """The largest innovation in units of its predicted standard deviation (0 when it has none)."""
+        if self.diffuse or self.variance <= 0.0:
+            return 0.0
+        return self.worst / self.variance**0.5
+
+
+class UpdateResult(NamedTuple):
+    """What one scalar update did: the innovations (one per signal), their variance, the gain, and
+    whether the update was applied."""
+
+    innovation: np.ndarray
+    variance: float
+    gain: np.ndarray
     applied: bool
     diffuse: bool = False
     worst: float = 0.0
-    """The innovation of largest magnitude over the signals."""
 
     @property
     def normalized(self) -> float:
@@ -116,10 +140,8 @@ class ContinuousDiscreteKF:
         self.t = t
 
     # -- measurement update ------------------------------------------------------------------------
-    def update(self, h: np.ndarray, z: float | np.ndarray, r: float, gate: float | None = None) -> UpdateResult:
-        """Condition on z = h x + v (one z per signal), Var v = r. With ``gate``, a sample whose
-        innovation on any signal exceeds ``gate`` predicted standard deviations is not applied (an
-        outlier, reported in the result)."""
+    def innovate(self, h: np.ndarray, z: float | np.ndarray, r: float) -> Innovation:
+        """Compare z = h x + v (one z per signal), Var v = r, with the prediction; changes nothing."""
         PH = self.P.dot(h)
         S = float(PH.dot(h)) + r
         innovation = z - h.dot(self.x)
@@ -127,26 +149,46 @@ class ContinuousDiscreteKF:
             Minf = self.Pinf @ h
             Finf = float(h @ Minf)
             if Finf > _DIFFUSE_TOL * max(1.0, float(np.trace(self.Pinf))) * float(h @ h):
-                K = Minf / Finf
-                self.x = self.x + K[:, None] * innovation
-                self._joseph(K, h, r)
-                self.Pinf = self.Pinf - np.outer(Minf, Minf) / Finf
-                self.Pinf = 0.5 * (self.Pinf + self.Pinf.T)
-                self._diffuse_rank -= 1
-                if self._diffuse_rank <= 0:
-                    self.Pinf = None
-                return UpdateResult(innovation, S, True, diffuse=True)
-        worst = max(innovation.tolist(), key=abs)
+                return Innovation(innovation, S, Minf, h, r, True, 0.0)
+        return Innovation(innovation, S, PH, h, r, False, max(innovation.tolist(), key=abs))
+
+    def apply(self, inn: Innovation) -> UpdateResult:
+        """Condition the state on a measurement :meth:`innovate` compared (no other change in between)."""
+        innovation, S = inn.innovation, inn.variance
+        if inn.diffuse:
+            Minf = inn.PH
+            Finf = float(inn.h @ Minf)
+            K = Minf / Finf
+            self.x = self.x + K[:, None] * innovation
+            self._joseph(K, inn.h, inn.r)
+            self.Pinf = self.Pinf - np.outer(Minf, Minf) / Finf
+            self.Pinf = 0.5 * (self.Pinf + self.Pinf.T)
+            self._diffuse_rank -= 1
+            if self._diffuse_rank <= 0:
+                self.Pinf = None
+            return UpdateResult(innovation, S, K, True, diffuse=True)
+        PH = inn.PH
         if not S > 0.0:
-            return UpdateResult(innovation, S, False, worst=worst)
-        if gate is not None and worst * worst > gate * gate * S:
-            return UpdateResult(innovation, S, False, worst=worst)
+            return UpdateResult(innovation, S, PH * 0.0, False, worst=inn.worst)
         # Optimal gain K = PH/S: P - K S K^T = P - b b^T with b = PH/sqrt(S), a rank-one downdate that
         # is exactly symmetric in floating point and equals the Joseph form at this gain.
-        self.x = self.x + (PH * (1.0 / S))[:, None] * innovation
+        K = PH * (1.0 / S)
+        self.x = self.x + K[:, None] * innovation
         b = PH * (1.0 / S**0.5)
         self.P = self.P - b[:, None] * b
-        return UpdateResult(innovation, S, True, worst=worst)
+        return UpdateResult(innovation, S, K, True, worst=inn.worst)
+
+    def skip(self, inn: Innovation) -> UpdateResult:
+        """The result of a measurement that is left out (nothing changes)."""
+        return UpdateResult(inn.innovation, inn.variance, inn.PH * 0.0, False, inn.diffuse, inn.worst)
+
+    def update(self, h: np.ndarray, z: float | np.ndarray, r: float, gate: float | None = None) -> UpdateResult:
+        """:meth:`innovate` and :meth:`apply` in one; with ``gate``, a sample whose innovation on any
+        signal exceeds ``gate`` predicted standard deviations is left out (an outlier)."""
+        inn = self.innovate(h, z, r)
+        if gate is not None and not inn.diffuse and inn.worst * inn.worst > gate * gate * inn.variance:
+            return self.skip(inn)
+        return self.apply(inn)
 
     def _joseph(self, K: np.ndarray, h: np.ndarray, r: float) -> None:
         """Joseph-form update (I - K h^T) P (I - K h^T)^T + r K K^T, valid for any gain K."""
@@ -239,6 +281,7 @@ class ContinuousDiscreteKF:
             "P": self.P.tolist(),
             "Pinf": None if self.Pinf is None else self.Pinf.tolist(),
             "diffuse_rank": self._diffuse_rank,
+            "unsymmetric": self._unsymmetric,
         }
 
     def restore(self, snap: dict) -> None:
@@ -250,6 +293,16 @@ class ContinuousDiscreteKF:
         self.P = np.array(snap["P"], dtype=float)
         self.Pinf = None if snap["Pinf"] is None else np.array(snap["Pinf"], dtype=float)
         self._diffuse_rank = int(snap["diffuse_rank"])
+        self._unsymmetric = int(snap.get("unsymmetric", 0))
+
+    def select(self, signals: list[int]) -> ContinuousDiscreteKF:
+        """A filter of some of the signals only, in the same state (a group of axes that goes its own
+        way, e.g. when its parameters become different from the others')."""
+        other = ContinuousDiscreteKF(self.model, self.t, signals=len(signals))
+        other.x = self.x[:, signals]
+        other.P, other.Pinf = self.P, self.Pinf
+        other._diffuse_rank, other._unsymmetric = self._diffuse_rank, self._unsymmetric
+        return other
 
 
 def _numerical_rank(M: np.ndarray) -> int:

@@ -64,8 +64,8 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from adaptnav.io.messages import NAME_PATTERN
 from adaptnav.models.params import MotionParams, SensorParams
+from adaptnav.types import NAME_PATTERN
 
 MAX_SAMPLES = 5_000_000
 """A scenario that would produce more sensor samples than this is refused (a likely typo)."""

@@ -1,14 +1,14 @@
 """Which sensors a vehicle has, which of them the current structure uses, and their sample timing.
 
 A sensor is *in use* when it has joined (sent a sample), is not switched off by command (the book's
-variant 2 of structure change, section 12.5) and its liveliness token, if it ever had one, is up.
+variant 2 of structure change, section 12.5), its liveliness token, if it ever had one, is up, and
+the structure policy has not isolated it.
+Commands and liveliness seen before a sensor's first sample are remembered for when it joins.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
-from adaptnav.models.params import SensorParams
+from dataclasses import dataclass, field
 
 GAP_FACTOR = 1.5
 """An interval longer than this many typical intervals is a gap: the sample opens a new interval."""
@@ -16,27 +16,24 @@ GAP_FACTOR = 1.5
 
 @dataclass
 class SensorTrack:
-    """Bookkeeping of one sensor of one vehicle."""
+    """Presence and timing of one sensor of one vehicle."""
 
     name: str
-    params: SensorParams
+    kind: str
+    period: float | None = None
+    """The configured nominal sample period (None: the interval since the sensor's previous sample)."""
     last_t: float | None = None
     typical_interval: float | None = None
     commanded_on: bool = True
     alive: bool | None = None
     samples: int = 0
     unusable_reported: bool = False
-    gated_in_row: int = 0
-    gate_suspended: bool = False
-    fits_in_row: int = 0
-
-    @property
-    def kind(self) -> str:
-        return self.params.kind
+    isolated: bool = False
+    """Left out of the structure by the structure policy (a fault)."""
 
     @property
     def in_use(self) -> bool:
-        return self.commanded_on and self.alive is not False
+        return self.commanded_on and self.alive is not False and not self.isolated
 
     def interval(self, t: float) -> float | None:
         """The averaging interval of a sample at ``t``; None when it is unknown (the first sample
@@ -48,8 +45,8 @@ class SensorTrack:
         accelerometer's output is its mean over the actual interval since its previous sample.
         """
         integrating = self.kind == "acceleration"
-        if self.params.period is not None and not integrating:
-            return self.params.period
+        if self.period is not None and not integrating:
+            return self.period
         if self.last_t is None:
             return None
         dt = t - self.last_t
@@ -59,13 +56,11 @@ class SensorTrack:
         return None if integrating else typical
 
     def timing(self) -> tuple:
-        """What processing a sample changes in this track, to put it back when rewinding."""
-        return (self.last_t, self.typical_interval, self.samples, self.gated_in_row, self.gate_suspended,
-                self.fits_in_row)
+        """What taking a sample changes in this track, to put it back when going back in time."""
+        return self.last_t, self.typical_interval, self.samples
 
     def restore_timing(self, saved: tuple) -> None:
-        (self.last_t, self.typical_interval, self.samples, self.gated_in_row, self.gate_suspended,
-         self.fits_in_row) = saved
+        self.last_t, self.typical_interval, self.samples = saved
 
     def accept(self, t: float) -> None:
         """Record an accepted sample at ``t``."""
@@ -75,3 +70,56 @@ class SensorTrack:
                 self.typical_interval = dt
         self.last_t = t
         self.samples += 1
+
+    def snapshot(self) -> dict:
+        return {"name": self.name, "kind": self.kind, "period": self.period, "last_t": self.last_t,
+                "typical_interval": self.typical_interval, "commanded_on": self.commanded_on,
+                "alive": self.alive, "samples": self.samples, "unusable_reported": self.unusable_reported,
+                "isolated": self.isolated}
+
+    @classmethod
+    def from_snapshot(cls, snap: dict) -> SensorTrack:
+        return cls(**snap)
+
+
+@dataclass
+class Presence:
+    """The sensors of one vehicle in the order they joined, and what was announced of the others."""
+
+    tracks: dict[str, SensorTrack] = field(default_factory=dict)
+    announced: dict[str, bool] = field(default_factory=dict)
+    """sensor_on / sensor_off commands for sensors that have not sent a sample yet."""
+    announced_alive: dict[str, bool] = field(default_factory=dict)
+    """Liveliness of sensors that have not sent a sample yet."""
+    in_use: tuple[str, ...] = ()
+    """The sensors the current structure uses, in the order they joined."""
+
+    def join(self, name: str, kind: str, period: float | None) -> SensorTrack:
+        """A sensor's first sample: it joins in the state announced for it, if any."""
+        track = SensorTrack(name, kind, period, commanded_on=self.announced.pop(name, True),
+                            alive=self.announced_alive.pop(name, None))
+        self.tracks[name] = track
+        self.update()
+        return track
+
+    def remove(self, name: str) -> None:
+        del self.tracks[name]
+        self.update()
+
+    def update(self) -> None:
+        """Recompute the sensors in use (after a join, a command or a liveliness change)."""
+        self.in_use = tuple(name for name, track in self.tracks.items() if track.in_use)
+
+    def kinds_in_use(self) -> set[str]:
+        return {self.tracks[name].kind for name in self.in_use}
+
+    def snapshot(self) -> dict:
+        return {"tracks": [track.snapshot() for track in self.tracks.values()],
+                "announced": dict(self.announced), "announced_alive": dict(self.announced_alive)}
+
+    @classmethod
+    def from_snapshot(cls, snap: dict) -> Presence:
+        presence = cls({t["name"]: SensorTrack.from_snapshot(t) for t in snap["tracks"]},
+                       dict(snap["announced"]), dict(snap["announced_alive"]))
+        presence.update()
+        return presence

@@ -1,7 +1,6 @@
-"""``adaptnav design``: the steady-state synthesis report for a sensor set.
+"""The steady-state synthesis report for a sensor set (``adaptnav design``).
 
-Sensors come from a scenario (the first vehicle's sensors and motion; ``--motion`` overrides some
-motion parameters) or from ``--sensor`` flags (see :mod:`.spec`). The report prints the
+The report prints the
 parameters, the optimal steady-state filter (gains, variances, poles, time constant), its
 transfer-function summary, the book's closed form for the set with its condition and its distance
 from the Riccati value, the optimal structure and the loss of every alternative, and a criticality
@@ -10,51 +9,17 @@ table.
 
 from __future__ import annotations
 
-import argparse
 import math
-import sys
 from collections.abc import Mapping, Sequence
 from typing import TextIO
 
 import numpy as np
 
 from adaptnav.models.params import MotionParams, SensorParams
-from adaptnav.synthesis.criticality import DEFAULT_FACTORS, Mistuning, criticality_table
-from adaptnav.synthesis.regions import INVARIANT_RESIDUAL, USED_LOSS, StructureAnalysis, analyze
+from adaptnav.synthesis.criticality import Mistuning
+from adaptnav.synthesis.regions import INVARIANT_RESIDUAL, USED_LOSS, StructureAnalysis
 from adaptnav.synthesis.riccati import SteadyState
-from adaptnav.synthesis.spec import parse_motion, parse_sensors
 from adaptnav.synthesis.transfer import summarize, transfer_functions
-
-
-def run_design(args: argparse.Namespace) -> int:
-    """Print the design report; a one-line error and exit code 2 for invalid input."""
-    try:
-        motion, sensors, source = _inputs(args)
-        factors = tuple(args.mistune) or DEFAULT_FACTORS
-        if not all(math.isfinite(f) and f > 0.0 for f in factors):
-            raise ValueError(f"--mistune factors must be finite and > 0, got {list(factors)}")
-        analysis = analyze(motion, sensors)
-        table = criticality_table(motion, sensors, factors)
-    except ValueError as exc:
-        print(f"adaptnav design: error: {exc}", file=sys.stderr)
-        return 2
-    write_report(sys.stdout, motion, sensors, source, analysis, table, factors)
-    return 0
-
-
-def _inputs(args: argparse.Namespace) -> tuple[MotionParams, dict[str, SensorParams], str]:
-    if args.scenario:
-        if args.sensor:
-            raise ValueError("give a scenario or --sensor flags, not both")
-        from adaptnav.sim import load_scenario
-
-        vehicle = load_scenario(args.scenario).vehicles[0]
-        motion = parse_motion(args.motion, base=vehicle.motion)
-        source = f"scenario {args.scenario}, vehicle {vehicle.name}"
-        return motion, {s.name: s.params for s in vehicle.sensors}, source
-    if not args.sensor:
-        raise ValueError("no sensors: give a scenario or at least one --sensor KIND:k=v,...")
-    return parse_motion(args.motion), parse_sensors(args.sensor), "command line"
 
 
 def write_report(out: TextIO, motion: MotionParams, sensors: Mapping[str, SensorParams], source: str,

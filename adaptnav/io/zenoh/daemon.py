@@ -1,6 +1,7 @@
 """The estimator as a Zenoh service: the hub every sensor publisher and tool connects to.
 
-:class:`Daemon` runs a router session on one loopback endpoint and
+:class:`Daemon` runs a router session on one loopback endpoint and hands everything it receives to
+the one ingest (:class:`~adaptnav.wire.ingest.Ingest`) that offline replay uses too:
 
 * subscribes ``<prefix>/*/sensor/*`` and ``<prefix>/*/command``;
 * follows the liveliness tokens ``<prefix>/*/alive/*`` (with history, so sensors that were up
@@ -11,10 +12,11 @@
 
 Zenoh runs callbacks of different subscribers concurrently on several threads, so the callbacks
 only stamp the receive time and push into ONE bounded queue; ONE worker thread drains it and is
-the only code that touches the engine, the Rerun logger and the recorder (DESIGN principle 7).
-A full queue blocks the callbacks, which, with BLOCK congestion control, slows the publishers
-instead of losing data. A bad payload becomes an ``input_rejected`` event; an unexpected error
-while handling one message is logged and counted, and the worker carries on.
+the only code that touches the ingest and its engine, the Rerun logger and the recorder (DESIGN
+principle 7). A full queue blocks the callbacks, which, with BLOCK congestion control, slows the
+publishers instead of losing data. A bad payload or key becomes an ``input_rejected`` event; an
+unexpected error while handling one message is logged and counted, and the worker carries on.
+Publishers are declared per output key of a known vehicle and released with it when it is idle.
 """
 
 from __future__ import annotations
@@ -22,24 +24,20 @@ from __future__ import annotations
 import json
 import logging
 import queue
-import signal
-import sys
 import threading
 import time
-from argparse import Namespace
-from contextlib import ExitStack
 from dataclasses import dataclass
-from types import FrameType
 
 import zenoh
 
-from adaptnav.config import EngineConfig
 from adaptnav.engine import Engine
-from adaptnav.io import messages
-from adaptnav.io.mcap_io import RecordingWriter, seconds_to_ns
-from adaptnav.io.rerun_log import RerunLogger
-from adaptnav.io.zenoh_config import check_loopback_endpoint, open_session, router_config
-from adaptnav.types import Estimate, Output
+from adaptnav.io.mcap.recording import RecordingWriter, seconds_to_ns
+from adaptnav.io.rerun.log import RerunLogger
+from adaptnav.io.zenoh.config import check_loopback_endpoint, open_session, router_config
+from adaptnav.types import Estimate, SensorSample
+from adaptnav.wire.ingest import Ingest, Published
+from adaptnav.wire.keys import parse_topic, topic
+from adaptnav.wire.parse import parse_sample
 
 log = logging.getLogger(__name__)
 
@@ -75,10 +73,11 @@ class DaemonStats:
     """Counts kept by the worker (read them from any thread; they only grow)."""
 
     inputs: int = 0
-    rejected: int = 0
     outputs: int = 0
     queries: int = 0
     errors: int = 0
+    unroutable: int = 0
+    """Outputs whose key Zenoh refused (an event of a vehicle whose name is not a valid key chunk)."""
 
 
 class Daemon:
@@ -88,7 +87,8 @@ class Daemon:
     stay owned by the caller, who closes them after :meth:`stop`. Use as a context manager or
     call :meth:`start` and :meth:`stop`; always stop it: while a Zenoh entity with a Python
     callback is declared, zenoh-python keeps a non-daemon thread alive and the interpreter waits
-    for it at exit.
+    for it at exit. ``idle_release_s``: vehicles with no input for that long are released, with
+    their publishers.
     """
 
     def __init__(
@@ -99,10 +99,11 @@ class Daemon:
         rerun: RerunLogger | None = None,
         recorder: RecordingWriter | None = None,
         queue_size: int = 10_000,
+        idle_release_s: float | None = None,
     ) -> None:
-        self.engine = engine
         self.listen = check_loopback_endpoint(listen)
-        messages.topic(prefix, "v", "state")  # ValueError on a bad prefix
+        self.ingest = Ingest(prefix=prefix, engine=engine, idle_release_s=idle_release_s)
+        self.engine = engine
         self.prefix = prefix
         self.rerun = rerun
         self.recorder = recorder
@@ -111,8 +112,8 @@ class Daemon:
         self._session: zenoh.Session | None = None
         self._declared: list[zenoh.Subscriber | zenoh.Queryable] = []
         self._publishers: dict[str, zenoh.Publisher] = {}
-        self._vehicles: set[str] = set()
         self._worker: threading.Thread | None = None
+        self._next_idle_check = 0.0
 
     def __enter__(self) -> Daemon:
         self.start()
@@ -178,6 +179,7 @@ class Daemon:
             except queue.Empty:
                 if self.rerun is not None:
                     self.rerun.maybe_send()
+                self._release_idle()
                 continue
             if item is _STOP:
                 return
@@ -191,7 +193,7 @@ class Daemon:
         if isinstance(item, _Input):
             self._handle_input(item)
         elif isinstance(item, _Liveliness):
-            self._handle_liveliness(item)
+            self._publish(self.ingest.liveliness(item.key, item.alive, time.time_ns()))
         elif isinstance(item, zenoh.Query):
             self._handle_query(item)
         else:
@@ -199,48 +201,16 @@ class Daemon:
 
     def _handle_input(self, item: _Input) -> None:
         self.stats.inputs += 1
-        parts = messages.parse_topic(item.key)
-        if parts is None:
-            self.stats.rejected += 1
-            log.warning("ignored input on %s: not a wire-v1 key expression", item.key)
-            return
-        _prefix, vehicle, kind, sensor = parts
-        self._vehicles.add(vehicle)
-        if kind == "sensor":
-            assert sensor is not None
-            parsed = messages.parse_sample(item.data)
-            if isinstance(parsed, messages.Rejection):
-                outputs = self._reject(vehicle, sensor, parsed)
-                publish_ns = item.receive_ns
-            else:
-                outputs = self.engine.feed(vehicle, sensor, parsed)
-                publish_ns = _mcap_time_ns(parsed.t, item.receive_ns)
-                if self.rerun is not None and any(isinstance(out, Estimate) for out in outputs):
-                    self.rerun.log_sample(vehicle, sensor, parsed)
-        else:
-            command = messages.parse_command(item.data)
-            if isinstance(command, messages.Rejection):
-                outputs = self._reject(vehicle, None, command)
-                publish_ns = item.receive_ns
-            else:
-                outputs = self.engine.command(vehicle, command)
-                publish_ns = _mcap_time_ns(command.t, item.receive_ns)
-        self._publish(outputs)
+        published = self.ingest.receive(item.key, item.data, item.receive_ns)
+        if self.rerun is not None and published and isinstance(published[0].output, Estimate):
+            parts = parse_topic(item.key)
+            sample = parse_sample(item.data)
+            if parts is not None and parts.sensor is not None and isinstance(sample, SensorSample):
+                self.rerun.log_sample(parts.vehicle, parts.sensor, sample)
+        self._publish(published)
         if self.recorder is not None:
-            self.recorder.write(item.key, item.data, item.receive_ns, publish_ns)
-
-    def _reject(self, vehicle: str, sensor: str | None, rejection: messages.Rejection) -> list[Output]:
-        self.stats.rejected += 1
-        return self.engine.reject(vehicle, sensor, rejection.t, rejection.reason)
-
-    def _handle_liveliness(self, item: _Liveliness) -> None:
-        parts = messages.parse_topic(item.key)
-        if parts is None or parts[3] is None:
-            log.warning("ignored liveliness token %s: not a wire-v1 key expression", item.key)
-            return
-        _prefix, vehicle, _kind, sensor = parts
-        self._vehicles.add(vehicle)
-        self._publish(self.engine.sensor_alive(vehicle, sensor, item.alive, None))
+            t = published[0].output.t if published else None
+            self.recorder.write(item.key, item.data, item.receive_ns, _mcap_time_ns(t, item.receive_ns))
 
     def _handle_query(self, query: zenoh.Query) -> None:
         """Reply with the state of each vehicle the query names.
@@ -250,34 +220,35 @@ class Daemon:
         """
         self.stats.queries += 1
         try:
-            parts = messages.parse_topic(str(query.key_expr))
-            vehicles = [parts.vehicle] if parts is not None and parts.prefix == self.prefix else sorted(self._vehicles)
+            parts = parse_topic(str(query.key_expr))
+            known = sorted(self.engine.vehicles)
+            vehicles = [parts.vehicle] if parts is not None and parts.prefix == self.prefix else known
             for vehicle in vehicles:
-                key = zenoh.KeyExpr(messages.topic(self.prefix, vehicle, "state"))
+                key = zenoh.KeyExpr(topic(self.prefix, vehicle, "state"))
                 if key.intersects(query.key_expr):
                     state = json.dumps(self.engine.state(vehicle), allow_nan=False)
                     query.reply(key, state, encoding=zenoh.Encoding.APPLICATION_JSON)
         finally:
             query.drop()
 
-    def _publish(self, outputs: list[Output]) -> None:
-        published = []
-        for output in outputs:
+    def _publish(self, published: list[Published]) -> None:
+        for p in published:
             try:
-                kind, data = messages.encode_output(output)
-            except ValueError:  # NaN or a negative variance: never put on the wire
-                self.stats.errors += 1
-                log.exception("output not published: %r", output)
+                if p.key in self._publishers or p.output.vehicle in self.engine.vehicles:
+                    self._publisher(p.key).put(p.payload)
+                else:  # a rejection for a vehicle that does not exist: no publisher kept for it
+                    assert self._session is not None
+                    self._session.put(p.key, p.payload, encoding=zenoh.Encoding.APPLICATION_JSON,
+                                      congestion_control=zenoh.CongestionControl.BLOCK)
+            except zenoh.ZError:
+                self.stats.unroutable += 1
                 continue
-            key = messages.topic(self.prefix, output.vehicle, kind)
-            self._publisher(key).put(data)
-            published.append(output)
             self.stats.outputs += 1
             if self.recorder is not None:
                 now_ns = time.time_ns()
-                self.recorder.write(key, data, now_ns, _mcap_time_ns(output.t, now_ns))
+                self.recorder.write(p.key, p.payload, now_ns, _mcap_time_ns(p.output.t, now_ns))
         if self.rerun is not None:
-            self.rerun.log_outputs(published)
+            self.rerun.log_outputs([p.output for p in published])
 
     def _publisher(self, key: str) -> zenoh.Publisher:
         publisher = self._publishers.get(key)
@@ -291,59 +262,14 @@ class Daemon:
             self._publishers[key] = publisher
         return publisher
 
-
-# the ``adaptnav serve`` command ----------------------------------------------------------------------
-
-
-def run_serve(args: Namespace) -> int:
-    """``adaptnav serve``: run the daemon until SIGINT or SIGTERM; exit code 0 after a clean stop."""
-    try:
-        listen = check_loopback_endpoint(args.listen)
-        messages.topic(args.prefix, "v", "state")  # ValueError on a bad prefix
-        config = EngineConfig.from_toml(args.config) if args.config else None
-    except ValueError as exc:
-        print(f"adaptnav serve: {exc}", file=sys.stderr)
-        return 2
-    stop = threading.Event()
-
-    def request_stop(signum: int, _frame: FrameType | None) -> None:
-        stop.set()
-
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, request_stop)
-    engine = Engine(config)
-    axes = {vehicle: v.axes for vehicle, v in engine.config.vehicles.items() if v.axes}
-    with ExitStack() as stack:
-        try:
-            rerun = _open_rerun(stack, args.rrd, args.rerun_url, axes)
-            recorder = stack.enter_context(RecordingWriter(args.record, axes=axes)) if args.record else None
-        except (OSError, RuntimeError) as exc:  # rerun reports a file it cannot create as RuntimeError
-            print(f"adaptnav serve: {exc}", file=sys.stderr)
-            return 2
-        daemon = Daemon(engine, listen, args.prefix, rerun=rerun, recorder=recorder)
-        try:
-            daemon.start()
-        except zenoh.ZError as exc:
-            print(f"adaptnav serve: cannot listen on {listen}: {exc}", file=sys.stderr)
-            return 1
-        stack.callback(daemon.stop)
-        print(f"adaptnav serve: listening on {listen}, prefix {args.prefix!r}", file=sys.stderr, flush=True)
-        while not stop.wait(0.5):
-            pass
-        print("adaptnav serve: stopping", file=sys.stderr, flush=True)
-    return 0
-
-
-def _open_rerun(
-    stack: ExitStack, rrd: str | None, url: str | None, axes: dict[str, tuple[str, ...]]
-) -> RerunLogger | None:
-    """The Rerun logger of ``--rrd`` and/or ``--rerun-url`` (closed with ``stack``), or None."""
-    if not (rrd or url):
-        return None
-    rerun = RerunLogger(recording_id=f"adaptnavd-{time.strftime('%Y%m%dT%H%M%S')}", axes=axes)
-    stack.callback(rerun.close)
-    if rrd:
-        rerun.save(rrd)
-    if url:
-        rerun.connect_grpc(url)
-    return rerun
+    def _release_idle(self) -> None:
+        """Release idle vehicles and undeclare their publishers (checked about once a second)."""
+        now = time.monotonic()
+        if now < self._next_idle_check:
+            return
+        self._next_idle_check = now + 1.0
+        for _prefix, vehicle in self.ingest.release_idle(time.time_ns()):
+            for kind in ("estimate", "params", "event"):
+                publisher = self._publishers.pop(topic(self.prefix, vehicle, kind), None)
+                if publisher is not None:
+                    publisher.undeclare()

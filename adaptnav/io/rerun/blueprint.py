@@ -12,7 +12,7 @@ from pathlib import Path
 
 import rerun.blueprint as rrb
 
-from adaptnav.io import rerun_entities as ent
+from adaptnav.io.rerun import entities as ent
 
 APP_ID = "adaptnav"
 

@@ -20,9 +20,10 @@ from typing import Any, Protocol
 
 import zenoh
 
-from adaptnav.io import messages
-from adaptnav.io.zenoh_config import client_config, open_session
+from adaptnav.io.zenoh.config import client_config, open_session
 from adaptnav.types import Command, SensorSample, Truth
+from adaptnav.wire.encode import encode_command, encode_sample, encode_truth
+from adaptnav.wire.keys import topic
 
 
 class SimMessageLike(Protocol):
@@ -103,7 +104,7 @@ class SimPublisher:
         """Declare or drop the liveliness token of one sensor (idempotent)."""
         key = (vehicle, sensor)
         if alive and key not in self._tokens:
-            token_key = messages.topic(self.prefix, vehicle, "alive", sensor)
+            token_key = topic(self.prefix, vehicle, "alive", sensor)
             self._tokens[key] = self.session.liveliness().declare_token(token_key)
         elif not alive and key in self._tokens:
             self._tokens.pop(key).undeclare()
@@ -129,15 +130,15 @@ class SimPublisher:
                 self._interval[key] = payload.t - self._last_sample_t[key]
             self._last_sample_t[key] = payload.t
             self.set_alive(vehicle, message.sensor, True)
-            key_expr = messages.topic(self.prefix, vehicle, "sensor", message.sensor)
-            self._put(key_expr, messages.encode_sample(payload))
+            key_expr = topic(self.prefix, vehicle, "sensor", message.sensor)
+            self._put(key_expr, encode_sample(payload))
             stats.samples += 1
             stats.per_sensor[key] = stats.per_sensor.get(key, 0) + 1
         elif message.topic_kind == "truth":
-            self._put(messages.topic(self.prefix, vehicle, "truth"), messages.encode_truth(payload))
+            self._put(topic(self.prefix, vehicle, "truth"), encode_truth(payload))
             stats.truths += 1
         elif message.topic_kind == "command":
-            self._put(messages.topic(self.prefix, vehicle, "command"), messages.encode_command(payload))
+            self._put(topic(self.prefix, vehicle, "command"), encode_command(payload))
             stats.commands += 1
             if payload.type == "sensor_off" and payload.sensor is not None:
                 self.set_alive(vehicle, payload.sensor, False)

@@ -10,7 +10,7 @@ Two timelines: ``sensor_time``, the sample time as ``np.datetime64(t_ns, "ns")``
 would lose sub-microsecond precision), and ``seq``, the index of the message in the order the
 logger received it. Rerun has no confidence-band primitive, so each estimate is logged as three
 series of one entity: estimate - 2 sigma, estimate, estimate + 2 sigma, with sigma the square root
-of the predicted error variance. Entity paths: :mod:`adaptnav.io.rerun_entities`.
+of the predicted error variance. Entity paths: :mod:`adaptnav.io.rerun.entities`.
 
 A logger is not thread-safe: one thread (the daemon's worker) owns it. It never spawns a viewer.
 """
@@ -28,9 +28,9 @@ import numpy as np
 import numpy.typing as npt
 import rerun as rr
 
-from adaptnav.io import rerun_entities as ent
-from adaptnav.io.mcap_io import seconds_to_ns
-from adaptnav.io.rerun_blueprint import APP_ID, build_blueprint
+from adaptnav.io.mcap.recording import seconds_to_ns
+from adaptnav.io.rerun import entities as ent
+from adaptnav.io.rerun.blueprint import APP_ID, build_blueprint
 from adaptnav.types import Estimate, Event, Output, ParamReport, SensorSample, Truth
 
 log = logging.getLogger(__name__)

@@ -6,11 +6,12 @@ import sys
 from argparse import Namespace
 from pathlib import Path
 
-from adaptnav.io.mcap_io import RecordingWriter, seconds_to_ns
-from adaptnav.io.messages import encode_command, encode_sample, encode_truth, topic
+from adaptnav.io.mcap.recording import RecordingWriter, seconds_to_ns
 from adaptnav.sim.scenario import builtin_scenarios, load_scenario
 from adaptnav.sim.simulator import Simulation, simulate
 from adaptnav.types import Command, SensorSample, Truth
+from adaptnav.wire.encode import encode_command, encode_sample, encode_truth
+from adaptnav.wire.keys import topic
 
 PREFIX = "adaptnav"
 

@@ -62,27 +62,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``adaptnav`` console script."""
     args = _parser().parse_args(argv)
     if args.command == "design":
-        from adaptnav.synthesis.report import run_design
+        from adaptnav.apps.design import run_design
 
         return run_design(args)
     if args.command == "simulate":
-        from adaptnav.sim.cli import run_simulate
+        from adaptnav.apps.simulate import run_simulate
 
         return run_simulate(args)
     if args.command == "replay":
-        from adaptnav.io.replay import run_replay
+        from adaptnav.apps.replay import run_replay
 
         return run_replay(args)
     if args.command == "serve":
-        from adaptnav.io.daemon import run_serve
+        from adaptnav.apps.serve import run_serve
 
         return run_serve(args)
     if args.command == "demo":
-        from adaptnav.io.demo import run_demo
+        from adaptnav.apps.demo import run_demo
 
         return run_demo(args)
     if args.command == "bench":
-        from adaptnav.bench import run_bench
+        from adaptnav.apps.bench import run_bench
 
         return run_bench(args)
     raise AssertionError(args.command)

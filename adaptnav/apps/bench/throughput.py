@@ -91,10 +91,10 @@ def _filterpy_loop(samples, config):
 
 def measure(repeat: int = 3, quick: bool = False) -> Throughput:
     """Run the three loops (see the module docstring) and return samples per second of each."""
-    from adaptnav.io.mcap_io import RecordingWriter
-    from adaptnav.io.replay import replay
+    from adaptnav.apps.replay import replay
+    from adaptnav.apps.simulate import write_simulation
+    from adaptnav.io.mcap.recording import RecordingWriter
     from adaptnav.sim import load_scenario, simulate
-    from adaptnav.sim.cli import write_simulation
 
     scenario = load_scenario(SCENARIO)
     if quick:

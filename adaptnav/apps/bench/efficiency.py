@@ -2,7 +2,7 @@
 
 Method (printed with the figures): for each built-in scenario without faults, ``runs`` independent
 simulations (seeds 1..runs). On every run three estimators see the same samples: the ideal filter
-(:class:`~adaptnav.bench.reference.ReferenceFilter`, true model and parameters), adaptnav's engine
+(:class:`~adaptnav.apps.bench.reference.ReferenceFilter`, true model and parameters), adaptnav's engine
 given the true parameters as priors, and the engine given priors wrong by a factor 10 in every sensor's
 sigma (sigma2 x 100 and / 100). The MSE of the position over all axes and over the second half of each
 run, summed over runs, gives efficiency = MSE_ideal / MSE; its standard error comes from the spread of
@@ -15,11 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adaptnav.accuracy.evaluate import run_against_truth
-from adaptnav.accuracy.metrics import efficiency
-from adaptnav.bench.reference import ReferenceFilter
+from adaptnav.apps.bench.reference import ReferenceFilter
 from adaptnav.config import EngineConfig, VehicleConfig
 from adaptnav.engine import Engine
+from adaptnav.evaluation.metrics import efficiency
+from adaptnav.evaluation.tracks import run_against_truth
 
 SCENARIOS = ("aircraft_position", "aircraft_pos_vel", "aircraft_pos_vel_ins", "ship")
 MISTUNINGS = {"true priors": 1.0, "sigma x10": 100.0, "sigma /10": 0.01}

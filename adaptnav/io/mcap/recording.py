@@ -6,13 +6,13 @@ stores the axis names of each vehicle in the ``adaptnav`` metadata record as ``a
 
 Reading: :func:`read_recording` yields every message in ``log_time`` order, ties in file order
 (the order of ``mcap``'s own ``log_time_order`` iteration). Chunks that do not overlap in time are
-read one at a time, decoded by :mod:`adaptnav.io.mcap_framing` and sorted locally, which is many
+read one at a time, decoded by :mod:`adaptnav.io.mcap.framing` and sorted locally, which is many
 times faster than the library's general merge; overlapping chunks fall back to that merge. A
 file whose summary section is missing or damaged (a recorder that was killed) is read
 sequentially as far as it goes.
 
 The file layout is that of the ``mcap`` library's ``Writer`` with its defaults; the writing is
-:class:`~adaptnav.io.mcap_framing.ChunkedWriter`'s.
+:class:`~adaptnav.io.mcap.framing.ChunkedWriter`'s.
 """
 
 from __future__ import annotations
@@ -32,8 +32,10 @@ from mcap.stream_reader import StreamReader
 from mcap.summary import Summary
 
 from adaptnav import __version__
-from adaptnav.io.mcap_framing import ChunkedWriter, RecordedMessage, chunk_messages, chunk_records
-from adaptnav.io.messages import is_name, json_schema, parse_topic
+from adaptnav.io.mcap.framing import ChunkedWriter, RecordedMessage, chunk_messages, chunk_records
+from adaptnav.types import is_name
+from adaptnav.wire.keys import parse_topic
+from adaptnav.wire.schema import json_schema
 
 __all__ = [
     "METADATA_NAME",
@@ -104,12 +106,14 @@ class RecordingWriter:
 
     def _channel(self, topic: str) -> int:
         parts = parse_topic(topic)
-        if parts is None or parts.kind in ("alive", "state"):
+        kind = parts.kind if parts is not None else topic.rsplit("/", 1)[-1]
+        if kind in ("alive", "state") or (parts is None and kind != "event"):
+            # (an event key of a badly named vehicle carries the rejections of its samples)
             raise ValueError(f"{topic!r} is not a wire-v1 topic that carries messages")
-        schema_id = self._schemas.get(parts.kind)
+        schema_id = self._schemas.get(kind)
         if schema_id is None:
-            name, schema = json_schema(parts.kind)
-            schema_id = self._schemas[parts.kind] = self._writer.register_schema(
+            name, schema = json_schema(kind)
+            schema_id = self._schemas[kind] = self._writer.register_schema(
                 name=name, encoding="jsonschema", data=schema)
         channel_id = self._channels[topic] = self._writer.register_channel(
             topic=topic, message_encoding="json", schema_id=schema_id)

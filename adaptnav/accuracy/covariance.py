@@ -1,0 +1,30 @@
+"""The default accuracy indicator: the filters' own error covariance, as the filters compute it."""
+
+from __future__ import annotations
+
+from adaptnav.accuracy.seam import Indication
+from adaptnav.config import EngineConfig
+from adaptnav.filters.bank import FilterBank
+from adaptnav.models.state import ParamState
+from adaptnav.tuning.seam import Observation
+from adaptnav.types import Event
+
+
+class CovarianceIndicator:
+    """Publishes P[s, s] and h_v P h_v' of each axis (the diffuse placeholder while initializing)."""
+
+    @classmethod
+    def from_config(cls, vehicle: str, config: EngineConfig) -> CovarianceIndicator:
+        return cls()
+
+    def indicate(self, bank: FilterBank, params: ParamState, mode: str, filtered: Indication) -> Indication:
+        return filtered
+
+    def observe(self, observation: Observation, params: ParamState) -> list[Event]:
+        return []
+
+    def snapshot(self) -> dict:
+        return {}
+
+    def restore(self, snap: dict) -> None:
+        pass

@@ -1,0 +1,48 @@
+"""The accuracy seam (book section 12.6): from the filters' covariance to the published variance.
+
+The vehicle calls :meth:`AccuracyIndicator.indicate` for every estimate it publishes, with its
+:class:`~adaptnav.filters.bank.FilterBank` and the :class:`~adaptnav.models.state.ParamState` in
+use (whose standard errors say how sure the parameters are) and the filters' own variances; the
+:class:`Indication` it returns
+gives the estimate's predicted error variances and may add optional Estimate fields (an error
+budget, the covariance, a tolerance forecast). It sees final samples once, in time order, through
+:meth:`~AccuracyIndicator.observe` (for a self-check), and may answer with events. It changes
+nothing in the filters.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, NamedTuple, Protocol
+
+from adaptnav.filters.bank import FilterBank
+from adaptnav.models.state import ParamState
+from adaptnav.tuning.seam import Observation
+from adaptnav.types import Event
+
+
+class Indication(NamedTuple):
+    """The predicted error variances per axis of one estimate, and optional Estimate fields."""
+
+    var_position: tuple[float, ...]
+    var_velocity: tuple[float, ...]
+    extras: Mapping[str, Any] | None = None
+
+
+class AccuracyIndicator(Protocol):
+    """Turns the filters' covariance (and the parameters' standard errors) into the published variance."""
+
+    def indicate(self, bank: FilterBank, params: ParamState, mode: str, filtered: Indication) -> Indication:
+        """The accuracy of the estimate the vehicle is about to publish (never negative, never NaN);
+        ``filtered`` holds the filters' own variances of it."""
+        ...
+
+    def observe(self, observation: Observation, params: ParamState) -> list[Event]:
+        """Take one final sample (for a self-check of the indication); returns events, if any."""
+        ...
+
+    def snapshot(self) -> dict:
+        ...
+
+    def restore(self, snap: dict) -> None:
+        ...

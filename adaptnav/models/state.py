@@ -1,0 +1,96 @@
+"""The parameters a vehicle's filters use: per axis, the motion and every sensor's error model, with
+the standard error of each value and where the values come from (DESIGN principle 3: a value).
+
+A vehicle's axes are the book's decoupled problems (section 2.1): they share the sensors, and each may
+have parameters of its own (along-track and cross-track motion differ; a GNSS is worse vertically).
+Axes whose parameters are all equal share one filter (:meth:`ParamState.groups`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+
+from adaptnav.models.params import MotionParams, SensorParams
+from adaptnav.types import ParamReport, ParamValue
+
+Source = str
+"""Where an owner's values come from: ``prior`` (a default), ``config`` or ``learned``."""
+
+MOTION = "motion"
+"""The owner name of the motion parameters (the others are sensor names)."""
+
+MOTION_NAMES = ("C2", "beta")
+ACCELERATION_NAMES = ("A2", "alpha")
+SENSOR_NAMES = ("sigma2", "B2", "gamma")
+
+
+@dataclass(frozen=True)
+class ParamState:
+    """Per-axis parameter values in use, their standard errors (0 where not estimated) and sources."""
+
+    motion: tuple[MotionParams, ...]
+    sensors: Mapping[str, tuple[SensorParams, ...]] = field(default_factory=dict)
+    se: Mapping[tuple[str, str], tuple[float, ...]] = field(default_factory=dict)
+    """(owner, name) -> standard error per axis, for values that were estimated."""
+    n: Mapping[tuple[str, str], int] = field(default_factory=dict)
+    """(owner, name) -> number of samples behind the estimate."""
+    sources: Mapping[str, Source] = field(default_factory=dict)
+    """owner -> where its values come from."""
+
+    @classmethod
+    def uniform(cls, motion: MotionParams, axes: int, source: Source = "prior") -> ParamState:
+        return cls(motion=(motion,) * axes, sources={MOTION: source})
+
+    @property
+    def axes(self) -> int:
+        return len(self.motion)
+
+    def with_sensor(self, name: str, params: SensorParams, source: Source) -> ParamState:
+        """The same state with sensor ``name`` added, the same error model on every axis."""
+        return replace(self, sensors={**self.sensors, name: (params,) * self.axes},
+                       sources={**self.sources, name: source})
+
+    def without_sensor(self, name: str) -> ParamState:
+        return replace(
+            self,
+            sensors={k: v for k, v in self.sensors.items() if k != name},
+            se={k: v for k, v in self.se.items() if k[0] != name},
+            n={k: v for k, v in self.n.items() if k[0] != name},
+            sources={k: v for k, v in self.sources.items() if k != name},
+        )
+
+    def axis(self, a: int) -> tuple[MotionParams, dict[str, SensorParams]]:
+        """The motion and sensor error models of axis ``a``."""
+        return self.motion[a], {name: per_axis[a] for name, per_axis in self.sensors.items()}
+
+    def groups(self) -> list[list[int]]:
+        """The axes in groups whose parameters are all equal, each group in axis order."""
+        groups: dict[tuple, list[int]] = {}
+        for a in range(self.axes):
+            motion, sensors = self.axis(a)
+            key = (motion, tuple(sorted(sensors.items())))
+            groups.setdefault(key, []).append(a)
+        return list(groups.values())
+
+    def source(self) -> str:
+        """The ParamReport ``source``: the one source of every owner, or ``mixed``."""
+        sources = set(self.sources.values())
+        return sources.pop() if len(sources) == 1 else "mixed"
+
+    def _value(self, owner: str, name: str, values: tuple[float, ...]) -> ParamValue:
+        se = self.se.get((owner, name), (0.0,) * len(values))
+        value = values[0] if len(set(values)) == 1 else values
+        se_value = se[0] if len(set(se)) == 1 else tuple(se)
+        return ParamValue(value, se_value, self.n.get((owner, name)))
+
+    def report(self, vehicle: str, t: float) -> ParamReport:
+        """The parameters in use as a wire-v1 ParamReport."""
+        names = MOTION_NAMES + (ACCELERATION_NAMES if self.motion[0].has_acceleration else ())
+        motion = {name: self._value(MOTION, name, tuple(getattr(m, name) for m in self.motion)) for name in names}
+        sensors = {
+            sensor: {name: self._value(sensor, name, tuple(getattr(p, name) for p in per_axis))
+                     for name in SENSOR_NAMES}
+            for sensor, per_axis in self.sensors.items()
+        }
+        return ParamReport(vehicle, t, motion, sensors, source=self.source())

@@ -1,0 +1,213 @@
+"""Snapshots of a vehicle as plain, JSON-able data, and their restoration.
+
+A snapshot holds everything a vehicle knows: its sensors and their timing, the parameters in use with
+their standard errors, the filters (means, covariances, diffuse parts), the reorder history with the
+states kept to go back to, the roles' own state (structure policy, tuner, accuracy indicator) and the
+output counters. Numbers are Python floats, which JSON writes with enough digits to read them back
+exactly: a vehicle restored from a snapshot gives bit-identical outputs to the one it was taken of.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from adaptnav.filters.bank import FilterBank
+from adaptnav.filters.history import Entry
+from adaptnav.filters.kalman import FilterMark, UpdateResult
+from adaptnav.models.params import MotionParams, SensorParams
+from adaptnav.models.state import ParamState
+from adaptnav.structure.mode import steady_mode
+from adaptnav.structure.presence import Presence
+from adaptnav.tuning.seam import ParamProposal
+from adaptnav.types import Estimate, SensorSample
+
+if TYPE_CHECKING:
+    from adaptnav.vehicle import Vehicle
+
+SNAPSHOT_VERSION = 1
+
+
+def _array(a: np.ndarray | None) -> list | None:
+    return None if a is None else a.tolist()
+
+
+def _key(owner_name: tuple[str, str]) -> str:
+    return f"{owner_name[0]}|{owner_name[1]}"
+
+
+def _unkey(key: str) -> tuple[str, str]:
+    owner, name = key.split("|", 1)
+    return owner, name
+
+
+# ---------------------------------------------------------------- parameters
+
+
+def params_to_data(p: ParamState) -> dict:
+    return {
+        "motion": [m.model_dump() for m in p.motion],
+        "sensors": {name: [s.model_dump() for s in per_axis] for name, per_axis in p.sensors.items()},
+        "se": {_key(k): list(v) for k, v in p.se.items()},
+        "n": {_key(k): v for k, v in p.n.items()},
+        "sources": dict(p.sources),
+    }
+
+
+def params_from_data(d: dict) -> ParamState:
+    return ParamState(
+        motion=tuple(MotionParams.model_validate(m) for m in d["motion"]),
+        sensors={name: tuple(SensorParams.model_validate(s) for s in per_axis)
+                 for name, per_axis in d["sensors"].items()},
+        se={_unkey(k): tuple(v) for k, v in d["se"].items()},
+        n={_unkey(k): int(v) for k, v in d["n"].items()},
+        sources=dict(d["sources"]),
+    )
+
+
+def _proposal_to_data(p: ParamProposal | None) -> dict | None:
+    if p is None:
+        return None
+    return {
+        "motion": None if p.motion is None else [m.model_dump() for m in p.motion],
+        "sensors": None if p.sensors is None else {k: [s.model_dump() for s in v] for k, v in p.sensors.items()},
+        "se": None if p.se is None else {_key(k): list(v) for k, v in p.se.items()},
+        "n": None if p.n is None else {_key(k): v for k, v in p.n.items()},
+        "reason": p.reason, "evidence": p.evidence,
+    }
+
+
+def _proposal_from_data(d: dict | None) -> ParamProposal | None:
+    if d is None:
+        return None
+    return ParamProposal(
+        motion=None if d["motion"] is None else tuple(MotionParams.model_validate(m) for m in d["motion"]),
+        sensors=None if d["sensors"] is None else {
+            k: tuple(SensorParams.model_validate(s) for s in v) for k, v in d["sensors"].items()},
+        se=None if d["se"] is None else {_unkey(k): tuple(v) for k, v in d["se"].items()},
+        n=None if d["n"] is None else {_unkey(k): int(v) for k, v in d["n"].items()},
+        reason=d["reason"], evidence=d["evidence"],
+    )
+
+
+# ---------------------------------------------------------------- history
+
+
+def _mark_to_data(m: FilterMark) -> dict:
+    return {"t": m.t, "x": m.x.tolist(), "P": m.P.tolist(), "Pinf": _array(m.Pinf),
+            "diffuse_rank": m.diffuse_rank, "unsymmetric": m.unsymmetric}
+
+
+def _mark_from_data(d: dict, bank: FilterBank, group: int) -> FilterMark:
+    return FilterMark(d["t"], np.array(d["x"], dtype=float), np.array(d["P"], dtype=float),
+                      None if d["Pinf"] is None else np.array(d["Pinf"], dtype=float),
+                      int(d["diffuse_rank"]), int(d["unsymmetric"]), bank.filters[group].model)
+
+
+def _result_to_data(r: UpdateResult) -> list:
+    return [r.innovation.tolist(), r.variance, r.gain.tolist(), r.applied, r.diffuse, r.worst]
+
+
+def _result_from_data(d: list) -> UpdateResult:
+    innovation, variance, gain, applied, diffuse, worst = d
+    return UpdateResult(np.array(innovation, dtype=float), float(variance), np.array(gain, dtype=float),
+                        bool(applied), bool(diffuse), float(worst))
+
+
+def sample_to_data(s: SensorSample) -> list:
+    return [s.t, s.kind, list(s.value), s.seq, None if s.std is None else list(s.std)]
+
+
+def sample_from_data(d: list) -> SensorSample:
+    t, kind, value, seq, std = d
+    return SensorSample(float(t), kind, tuple(float(x) for x in value), seq,
+                        None if std is None else tuple(float(x) for x in std))
+
+
+def _entry_to_data(e: Entry) -> dict:
+    data: dict[str, Any] = {"t": e.t, "sensor": e.sensor, "sample": sample_to_data(e.sample)}
+    if e.mark is not None:
+        marks, timing, policy_mark = e.mark
+        data["mark"] = {"filters": [_mark_to_data(m) for m in marks], "timing": list(timing),
+                        "policy": policy_mark}
+    if e.result is not None:
+        results, used = e.result
+        data["result"] = {"results": [_result_to_data(r) for r in results], "used": used}
+    return data
+
+
+def _entry_from_data(d: dict, bank: FilterBank) -> Entry:
+    mark = None
+    if "mark" in d:
+        m = d["mark"]
+        marks = tuple(_mark_from_data(f, bank, i) for i, f in enumerate(m["filters"]))
+        mark = (marks, tuple(m["timing"]), m["policy"])
+    entry = Entry(float(d["t"]), d["sensor"], sample_from_data(d["sample"]), mark)
+    if "result" in d:
+        entry.result = (tuple(_result_from_data(r) for r in d["result"]["results"]), bool(d["result"]["used"]))
+    return entry
+
+
+# ---------------------------------------------------------------- estimates
+
+
+def _estimate_to_data(e: Estimate | None) -> dict | None:
+    if e is None:
+        return None
+    return {"t": e.t, "seq": e.seq, "position": list(e.position), "velocity": list(e.velocity),
+            "var_position": list(e.var_position), "var_velocity": list(e.var_velocity),
+            "sensors": list(e.sensors), "mode": str(e.mode), "extras": e.extras}
+
+
+def _estimate_from_data(vehicle: str, d: dict | None) -> Estimate | None:
+    if d is None:
+        return None
+    return Estimate(vehicle, d["t"], d["seq"], tuple(d["position"]), tuple(d["velocity"]), tuple(d["var_position"]),
+                    tuple(d["var_velocity"]), tuple(d["sensors"]), d["mode"], d["extras"])
+
+
+# ---------------------------------------------------------------- vehicles
+
+
+def snapshot_vehicle(v: Vehicle) -> dict:
+    """Plain data of everything ``v`` knows."""
+    return {
+        "version": SNAPSHOT_VERSION,
+        "name": v.name,
+        "axes": v.n_axes,
+        "presence": v.presence.snapshot(),
+        "params": params_to_data(v.params),
+        "bank": None if v.bank is None else v.bank.snapshot(),
+        "history": {"floor": v.history.floor, "entries": [_entry_to_data(e) for e in v.history.entries]},
+        "seq": v.seq,
+        "last_estimate": _estimate_to_data(v.last_estimate),
+        "next_params_t": v._next_params_t,
+        "proposal": _proposal_to_data(v._proposal),
+        "policy": v.policy.snapshot(),
+        "tuner": v.tuner.snapshot(),
+        "indicator": v.indicator.snapshot(),
+    }
+
+
+def restore_vehicle(v: Vehicle, snap: dict) -> None:
+    """Load a :func:`snapshot_vehicle` into a new vehicle of the same name and axis count."""
+    if snap.get("version") != SNAPSHOT_VERSION:
+        raise ValueError(f"snapshot version {snap.get('version')!r}, expected {SNAPSHOT_VERSION}")
+    if snap["name"] != v.name or snap["axes"] != v.n_axes:
+        raise ValueError(f"snapshot of {snap['name']} ({snap['axes']} axes) does not fit {v.name} ({v.n_axes})")
+    v.presence = Presence.from_snapshot(snap["presence"])
+    v.params = params_from_data(snap["params"])
+    if snap["bank"] is not None:
+        v.bank = FilterBank(v.params)
+        v.bank.restore(snap["bank"], v.params)
+        v.history.entries.extend(_entry_from_data(e, v.bank) for e in snap["history"]["entries"])
+    v.history.floor = float(snap["history"]["floor"])
+    v.seq = int(snap["seq"])
+    v.last_estimate = _estimate_from_data(v.name, snap["last_estimate"])
+    v._next_params_t = snap["next_params_t"]
+    v._proposal = _proposal_from_data(snap["proposal"])
+    v._steady = steady_mode(v.presence.kinds_in_use())
+    v.policy.restore(snap["policy"])
+    v.tuner.restore(snap["tuner"])
+    v.indicator.restore(snap["indicator"])

@@ -1,0 +1,67 @@
+"""The fault/structure seam: what to do with each measurement, given what it says and who is present.
+
+The vehicle calls :meth:`StructurePolicy.judge` for every sample of a sensor in use, after the
+prediction and before the update, with the sample's :class:`~adaptnav.filters.kalman.Innovation`
+(one per group of axes that share a filter) and the vehicle's
+:class:`~adaptnav.structure.presence.Presence`; it applies the returned :class:`Verdict`: *use*
+the sample, *leave it out*, *isolate* the sensor (no more of its samples are used; with ``since``,
+its samples from then on are taken out of the estimate too) or *restore* it (its samples are used
+again, this one included). The policy may keep state per sensor; the vehicle saves it
+(:meth:`~StructurePolicy.mark`) before each sample and puts it back (:meth:`~StructurePolicy.rewind`)
+when it goes back in time to take a late sample, so the policy sees re-taken samples as if for the
+first time. It changes nothing else.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from enum import StrEnum
+from typing import Any, NamedTuple, Protocol
+
+from adaptnav.filters.kalman import Innovation
+from adaptnav.structure.presence import Presence
+from adaptnav.types import Event, SensorSample
+
+
+class Decision(StrEnum):
+    USE = "use"
+    LEAVE_OUT = "leave_out"
+    ISOLATE = "isolate"
+    RESTORE = "restore"
+
+
+class Verdict(NamedTuple):
+    """A decision, the events that give its evidence, and for ISOLATE the time the fault began."""
+
+    decision: Decision
+    events: tuple[Event, ...] = ()
+    since: float | None = None
+
+
+USE = Verdict(Decision.USE)
+
+
+class StructurePolicy(Protocol):
+    """Decides use / leave out / isolate / restore for each measurement, with evidence."""
+
+    def judge(self, sensor: str, sample: SensorSample, innovations: Sequence[Innovation],
+              presence: Presence) -> Verdict:
+        """The verdict on one sample of ``sensor`` (called once per taking of the sample);
+        ``innovations`` has one entry per group of axes that share a filter."""
+        ...
+
+    def mark(self, sensor: str) -> Any:
+        """What judging a sample of ``sensor`` may change, to put back with :meth:`rewind`."""
+        ...
+
+    def rewind(self, sensor: str, mark: Any) -> None:
+        """Put back a :meth:`mark` of ``sensor``."""
+        ...
+
+    def snapshot(self) -> dict:
+        """Plain data of the policy's state (for :meth:`~adaptnav.engine.Engine.snapshot`)."""
+        ...
+
+    def restore(self, snap: dict) -> None:
+        """Load a :meth:`snapshot`."""
+        ...

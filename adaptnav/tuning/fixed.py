@@ -1,0 +1,24 @@
+"""The default tuner: the configured parameters (or the priors of the sensor kinds), never changed."""
+
+from __future__ import annotations
+
+from adaptnav.config import EngineConfig
+from adaptnav.models.state import ParamState
+from adaptnav.tuning.seam import Observation, ParamProposal
+
+
+class FixedParams:
+    """Learns nothing and proposes nothing."""
+
+    @classmethod
+    def from_config(cls, vehicle: str, config: EngineConfig) -> FixedParams:
+        return cls()
+
+    def observe(self, observation: Observation, params: ParamState) -> ParamProposal | None:
+        return None
+
+    def snapshot(self) -> dict:
+        return {}
+
+    def restore(self, snap: dict) -> None:
+        pass

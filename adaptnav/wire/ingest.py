@@ -1,0 +1,276 @@
+"""The one ingest: key expression + bytes + receive time in; engine calls and encoded outputs out.
+
+Offline replay and the daemon both call :class:`Ingest`, so the same bytes give the same outputs and
+events on both paths. For every input message it
+
+* routes the key expression: ``<prefix>/<vehicle>/sensor/<sensor>`` and ``<prefix>/<vehicle>/command``
+  are inputs, anything else is ignored (and counted); a sensor or command topic whose vehicle or
+  sensor name breaks the name rule is malformed, an ``input_rejected`` event on that vehicle's
+  event key;
+* parses the payload strictly (:mod:`adaptnav.wire.parse`), turning a malformed one into an
+  ``input_rejected`` event with its code;
+* feeds the engine, with the receive time;
+* encodes every output for its key expression ``<prefix>/<vehicle>/estimate|params|event``.
+
+With ``prefix=None`` (replay) every prefix is accepted, each with an engine of its own, so that a
+vehicle of one prefix is never fed by another's messages. Idle vehicles can be released
+(:meth:`Ingest.release_idle`). No input grows the ingest without bound: the routes it remembers and
+the prefixes it serves are bounded.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import NamedTuple
+
+from adaptnav.config import EngineConfig
+from adaptnav.engine import Engine
+from adaptnav.types import (
+    NAME_PATTERN,
+    Code,
+    Command,
+    Estimate,
+    Event,
+    EventType,
+    Output,
+    ParamReport,
+    SensorSample,
+    is_name,
+)
+from adaptnav.wire.encode import encode_estimate, encode_output
+from adaptnav.wire.keys import parse_topic, split_input_topic, topic, valid_prefix
+from adaptnav.wire.parse import MAX_PAYLOAD_BYTES, Rejection, parse_command, parse_sample
+
+log = logging.getLogger(__name__)
+
+MAX_ROUTES = 4096
+"""Key expressions whose route is remembered (more are routed afresh each time)."""
+MAX_PREFIXES = 64
+"""Prefixes served at once when any prefix is accepted."""
+NS = 1_000_000_000
+
+
+class Published(NamedTuple):
+    """One output, encoded, with the key expression it goes to."""
+
+    key: str
+    payload: bytes
+    output: Output
+
+
+@dataclass
+class IngestStats:
+    """What the ingest read and produced."""
+
+    messages: int = 0
+    samples: int = 0
+    """Sensor messages, well-formed or not."""
+    commands: int = 0
+    liveliness: int = 0
+    ignored: int = 0
+    """Messages on keys that are not inputs (truth, estimates, foreign keys)."""
+    rejected: int = 0
+    """``input_rejected`` events produced."""
+    estimates: int = 0
+    params: int = 0
+    events: int = 0
+    """All events, ``input_rejected`` included."""
+    unpublishable: int = 0
+    """Outputs that could not be encoded (never expected: a bug upstream), logged and dropped."""
+    released: int = 0
+    """Idle vehicles released."""
+
+
+class _Route(NamedTuple):
+    """Where one input key goes."""
+
+    prefix: str
+    vehicle: str
+    sensor: str | None
+    is_sensor: bool
+    bad_name: str | None
+    """Why the topic's names are unusable, if they are."""
+    outputs: dict[type, str]
+    """Output key per output type."""
+
+
+_OUTPUT_KINDS = {Estimate: "estimate", ParamReport: "params", Event: "event"}
+
+
+def _output_keys(prefix: str, vehicle: str) -> dict[type, str]:
+    """The output key of each output type; a badly named vehicle has only its event key (raw)."""
+    try:
+        return {cls: topic(prefix, vehicle, kind) for cls, kind in _OUTPUT_KINDS.items()}
+    except ValueError:
+        return {Event: f"{prefix}/{vehicle}/event"}
+
+
+def _shown(name: str | None) -> str:
+    text = repr(name)
+    return text if len(text) <= 70 else text[:67] + "..."
+
+
+def _route(key: str, prefix: str | None) -> _Route | None:
+    """The route of an input key, or None if it is not an input (of ``prefix``, when given)."""
+    parts = split_input_topic(key)
+    if parts is None or not valid_prefix(parts.prefix) or (prefix is not None and parts.prefix != prefix):
+        return None
+    is_sensor = parts.kind == "sensor"
+    bad = None
+    if not is_name(parts.vehicle):
+        bad = f"vehicle name {_shown(parts.vehicle)} does not match {NAME_PATTERN}"
+    elif is_sensor and not is_name(parts.sensor):
+        bad = f"sensor name {_shown(parts.sensor)} does not match {NAME_PATTERN}"
+    return _Route(parts.prefix, parts.vehicle, parts.sensor if bad is None else None, is_sensor, bad,
+                  _output_keys(parts.prefix, parts.vehicle))
+
+
+class Ingest:
+    """Routes, parses and feeds input messages; encodes the outputs (see the module docstring)."""
+
+    def __init__(self, config: EngineConfig | None = None, prefix: str | None = None,
+                 max_payload: int = MAX_PAYLOAD_BYTES, idle_release_s: float | None = None,
+                 engine: Engine | None = None) -> None:
+        if prefix is not None:
+            topic(prefix, "v", "event")  # ValueError on a bad prefix
+        self.config = config or (engine.config if engine is not None else EngineConfig())
+        self.prefix = prefix
+        self.max_payload = max_payload
+        self.idle_release_ns = None if idle_release_s is None else int(idle_release_s * NS)
+        self.stats = IngestStats()
+        self._engines: dict[str, Engine] = {}
+        if engine is not None:
+            if prefix is None:
+                raise ValueError("an engine given to the ingest serves one prefix")
+            self._engines[prefix] = engine
+        self._routes: dict[str, _Route | None] = {}
+        self._last_seen: dict[tuple[str, str], int] = {}
+        """(prefix, vehicle) -> receive time (ns) of its last accepted input."""
+
+    # -- engines -------------------------------------------------------------------------------------
+    def engine(self, prefix: str | None = None) -> Engine | None:
+        """The engine of ``prefix`` (the ingest's own prefix by default), if it has one yet."""
+        return self._engines.get(prefix if prefix is not None else (self.prefix or "adaptnav"))
+
+    @property
+    def engines(self) -> dict[str, Engine]:
+        return self._engines
+
+    def _engine_for(self, prefix: str) -> Engine | None:
+        engine = self._engines.get(prefix)
+        if engine is None:
+            if len(self._engines) >= MAX_PREFIXES:
+                return None
+            engine = self._engines[prefix] = Engine(self.config)
+        return engine
+
+    def _route_of(self, key: str) -> _Route | None:
+        routes = self._routes
+        route = routes.get(key, routes)  # the dict itself: not seen yet
+        if route is routes:
+            route = _route(key, self.prefix)
+            if len(routes) >= MAX_ROUTES:
+                routes.clear()
+            routes[key] = route
+        return route  # type: ignore[return-value]
+
+    # -- input ---------------------------------------------------------------------------------------
+    def receive(self, key: str, data: bytes, receive_ns: int) -> list[Published]:
+        """One input message: its outputs, encoded, in the engine's order."""
+        return self.receive_many([(key, data, receive_ns)])[0]
+
+    def receive_many(self, messages: Iterable[tuple[str, bytes, int]]) -> list[list[Published]]:
+        """Several input messages at once, in order: all parsed, then all fed, then all encoded (each
+        phase runs with its code and data warm in the caches). One list of outputs per message."""
+        stats = self.stats
+        parsed = []
+        for key, data, receive_ns in messages:
+            stats.messages += 1
+            route = self._route_of(key)
+            if route is None:
+                stats.ignored += 1
+                parsed.append(None)
+            elif route.is_sensor:
+                stats.samples += 1
+                parsed.append((route, receive_ns, parse_sample(data, self.max_payload)))
+            else:
+                stats.commands += 1
+                parsed.append((route, receive_ns, parse_command(data, self.max_payload)))
+        fed = [None if item is None else (item[0], self._feed(*item)) for item in parsed]
+        return [[] if item is None else self._encode(*item) for item in fed]
+
+    def _feed(self, route: _Route, receive_ns: int, item: SensorSample | Command | Rejection) -> list[Output]:
+        """What the engine makes of one routed input."""
+        engine = self._engine_for(route.prefix)
+        vehicle = route.vehicle
+        if engine is None:
+            return [Event(vehicle, item.t or 0.0, EventType.INPUT_REJECTED, None,
+                          f"prefix {route.prefix!r}: already {MAX_PREFIXES} prefixes, the limit", Code.VEHICLE_LIMIT)]
+        if route.bad_name is not None:
+            return engine.reject(vehicle, None, item.t, Code.BAD_NAME, route.bad_name)
+        if type(item) is Rejection:
+            what = "" if route.is_sensor else "command: "
+            return engine.reject(vehicle, route.sensor if route.is_sensor else None, item.t, item.code,
+                                 what + item.reason)
+        if route.is_sensor:
+            outputs = engine.feed(vehicle, route.sensor, item, receive_ns / NS)  # type: ignore[arg-type]
+        else:
+            outputs = engine.command(vehicle, item)  # type: ignore[arg-type]
+        if vehicle in engine.vehicles:
+            self._last_seen[route.prefix, vehicle] = receive_ns
+        return outputs
+
+    def liveliness(self, key: str, alive: bool, receive_ns: int) -> list[Published]:
+        """A sensor's liveliness token ``<prefix>/<vehicle>/alive/<sensor>`` appeared or went."""
+        self.stats.liveliness += 1
+        parts = parse_topic(key)
+        if parts is None or parts.kind != "alive" or (self.prefix is not None and parts.prefix != self.prefix):
+            self.stats.ignored += 1
+            return []
+        engine = self._engine_for(parts.prefix)
+        if engine is None:
+            return []
+        outputs = engine.sensor_alive(parts.vehicle, parts.sensor, alive)  # type: ignore[arg-type]
+        route = _Route(parts.prefix, parts.vehicle, parts.sensor, True, None,
+                       _output_keys(parts.prefix, parts.vehicle))
+        return self._encode(route, outputs)
+
+    def _encode(self, route: _Route, outputs: list[Output]) -> list[Published]:
+        stats = self.stats
+        published = []
+        for output in outputs:
+            cls = type(output)
+            try:
+                if cls is Estimate:
+                    payload = encode_estimate(output)  # type: ignore[arg-type]
+                    stats.estimates += 1
+                else:
+                    payload = encode_output(output)[1]
+                    if cls is ParamReport:
+                        stats.params += 1
+                    else:
+                        stats.events += 1
+                        stats.rejected += output.type == EventType.INPUT_REJECTED  # type: ignore[union-attr]
+            except ValueError:  # NaN or a negative variance: never put on the wire
+                stats.unpublishable += 1
+                log.exception("output not published: %r", output)
+                continue
+            keys = route.outputs if output.vehicle == route.vehicle else _output_keys(route.prefix, output.vehicle)
+            published.append(Published(keys[cls], payload, output))
+        return published
+
+    # -- idle vehicles -------------------------------------------------------------------------------
+    def release_idle(self, now_ns: int) -> list[tuple[str, str]]:
+        """Release the vehicles with no accepted input for ``idle_release_s``; returns them."""
+        if self.idle_release_ns is None:
+            return []
+        horizon = now_ns - self.idle_release_ns
+        idle = [key for key, seen in self._last_seen.items() if seen < horizon]
+        for prefix, vehicle in idle:
+            del self._last_seen[prefix, vehicle]
+            engine = self._engines.get(prefix)
+            if engine is not None and engine.release(vehicle):
+                self.stats.released += 1
+        return idle
