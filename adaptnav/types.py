@@ -86,6 +86,7 @@ class Code(StrEnum):
     REMOVED = "removed"
     # retune
     PARAMS = "params"
+    LEARNED = "learned"
 
 
 class Mode(StrEnum):

@@ -297,7 +297,7 @@ class Vehicle:
             p, self._proposal = self._proposal, None
             t = entries[-1].t if entries else self.bank.t
             outputs += self.set_params(p.motion, dict(p.sensors or {}), t, p.reason or "learned parameters",
-                                       "learned", dict(p.se or {}), dict(p.n or {}), p.evidence)
+                                       "learned", dict(p.se or {}), dict(p.n or {}), p.evidence, Code.LEARNED)
         return outputs
 
     # -- outputs -----------------------------------------------------------------------------------

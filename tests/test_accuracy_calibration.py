@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from adaptnav.accuracy import calibration
+from adaptnav.evaluation.metrics import calibration
 from adaptnav.evaluation.tracks import run_against_truth
 from adaptnav.evaluation.metrics import TWO_SIGMA_COVERAGE
 from adaptnav.engine import Engine

@@ -21,7 +21,7 @@ from adaptnav.apps.cli import main as cli_main
 from adaptnav.engine import Engine
 from adaptnav.io import replay as replay_module
 from adaptnav.io.mcap.recording import RecordingWriter, read_recording, seconds_to_ns
-from adaptnav.io.messages import encode_command, encode_estimate, encode_event, encode_sample, encode_truth
+from adaptnav.wire.encode import encode_command, encode_estimate, encode_event, encode_sample, encode_truth
 from adaptnav.apps.progress import track
 from adaptnav.apps.replay import ReplayStats, replay, replay_messages
 from adaptnav.types import Command, Estimate, Event, SensorSample, Truth
