@@ -20,11 +20,13 @@ from __future__ import annotations
 
 import tomllib
 from pathlib import Path
-from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
 
+from adaptnav.accuracy.settings import AccuracySettings
 from adaptnav.models.params import MotionParams, SensorParams, default_sensor
+from adaptnav.structure.settings import StructureSettings
+from adaptnav.tuning.settings import TuningSettings
 
 
 class VehicleConfig(BaseModel):
@@ -63,12 +65,16 @@ class EngineConfig(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    tuning: Literal["fixed"] = "fixed"
-    """The tuner (:mod:`adaptnav.tuning`): ``fixed`` keeps the configured values or the priors."""
-    structure: Literal["gate"] = "gate"
-    """The structure policy (:mod:`adaptnav.structure`): ``gate`` leaves out outliers."""
-    accuracy: Literal["covariance"] = "covariance"
-    """The accuracy indicator (:mod:`adaptnav.accuracy`): ``covariance`` publishes the filters' own."""
+    tuning: str = "fixed"
+    """The tuner (:data:`adaptnav.tuning.TUNERS`): ``fixed`` keeps the configured values or the priors."""
+    structure: str = "gate"
+    """The structure policy (:data:`adaptnav.structure.POLICIES`): ``gate`` leaves out outliers."""
+    accuracy: str = "covariance"
+    """The accuracy indicator (:data:`adaptnav.accuracy.INDICATORS`): ``covariance`` publishes the
+    filters' own variances."""
+    tuning_settings: TuningSettings = TuningSettings()
+    structure_settings: StructureSettings = StructureSettings()
+    accuracy_settings: AccuracySettings = AccuracySettings()
     limits: Limits = Limits()
 
     motion: MotionParams = MotionParams()
@@ -86,6 +92,18 @@ class EngineConfig(BaseModel):
     max_gap: float = Field(default=1e6, gt=0.0)
     """A vehicle silent for longer than this (s) restarts from its priors: nothing it knew still holds,
     and one prediction over an absurd gap would only lose precision."""
+
+    @field_validator("tuning", "structure", "accuracy")
+    @classmethod
+    def _known_role(cls, name: str, info: ValidationInfo) -> str:
+        from adaptnav.accuracy import INDICATORS
+        from adaptnav.structure import POLICIES
+        from adaptnav.tuning import TUNERS
+
+        known = {"tuning": TUNERS, "structure": POLICIES, "accuracy": INDICATORS}[info.field_name]
+        if name not in known:
+            raise ValueError(f"unknown {info.field_name} {name!r}: one of {', '.join(sorted(known))}")
+        return name
 
     @classmethod
     def from_toml(cls, path: str | Path) -> EngineConfig:

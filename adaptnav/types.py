@@ -70,12 +70,27 @@ class Code(StrEnum):
     UNKNOWN_COMMAND = "unknown_command"
     NO_SENSOR = "no_sensor"
     UNKNOWN_SENSOR = "unknown_sensor"
-    # alarm, recovered: what the structure policy saw
+    # alarm, fault, recovered: what the structure policy saw
     GATE = "gate"
     GATE_SUSPENDED = "gate_suspended"
     GATE_REARMED = "gate_rearmed"
     KIND_MISMATCH = "kind_mismatch"
     LATE = "late"
+    CUSUM = "cusum"
+    NIS = "nis"
+    VOTE = "vote"
+    PAIRWISE = "pairwise"
+    STUCK = "stuck"
+    BURST = "burst"
+    SPIKE = "spike"
+    TIME_JUMP = "time_jump"
+    TIMEOUT = "timeout"
+    CONFLICT = "conflict"
+    QUARANTINE = "quarantine"
+    READMITTED = "readmitted"
+    # alarm: accuracy indication
+    TOLERANCE = "tolerance"
+    SELF_CHECK = "self_check"
     # sensor_joined, sensor_left, structure
     FIRST_SAMPLE = "first_sample"
     LIVELINESS = "liveliness"

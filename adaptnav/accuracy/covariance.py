@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from adaptnav.accuracy.seam import Indication
-from adaptnav.config import EngineConfig
 from adaptnav.filters.bank import FilterBank
 from adaptnav.models.state import ParamState
 from adaptnav.tuning.seam import Observation
 from adaptnav.types import Event
+
+if TYPE_CHECKING:
+    from adaptnav.config import EngineConfig
 
 
 class CovarianceIndicator:

@@ -50,9 +50,10 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--rrd", default="adaptnav-demo.rrd", help="Rerun recording to write")
     m.add_argument("--listen", default="tcp/127.0.0.1:7447", help="Zenoh endpoint for the daemon")
 
-    b = sub.add_parser("bench", help="efficiency and throughput benchmarks, printed with their method")
-    b.add_argument("which", nargs="*", default=["efficiency", "throughput"],
-                   help="efficiency, throughput (default: both)")
+    b = sub.add_parser("bench", help="the benchmarks, each printed with its method")
+    b.add_argument("which", nargs="*", default=[],
+                   help="efficiency, throughput, tuning, structure, accuracy, service (default: efficiency "
+                        "and throughput)")
     b.add_argument("--runs", type=int, default=None, help="Monte Carlo runs per scenario")
     b.add_argument("--quick", action="store_true", help="fewer runs and samples (a smoke test)")
     return p

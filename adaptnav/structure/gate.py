@@ -10,12 +10,15 @@ again once :data:`GATE_REARM` of its innovations in a row fit within it.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
-from adaptnav.config import EngineConfig
 from adaptnav.filters.kalman import Innovation
 from adaptnav.structure.policy import USE, Decision, Verdict
 from adaptnav.structure.presence import Presence
 from adaptnav.types import Code, Event, EventType, SensorSample
+
+if TYPE_CHECKING:
+    from adaptnav.config import EngineConfig
 
 GATE_PERSISTENCE = 3
 """After this many samples of one sensor in a row beyond the gate, the gate is suspended for it."""

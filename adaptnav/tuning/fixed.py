@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
-from adaptnav.config import EngineConfig
+from typing import TYPE_CHECKING
+
 from adaptnav.models.state import ParamState
 from adaptnav.tuning.seam import Observation, ParamProposal
+
+if TYPE_CHECKING:
+    from adaptnav.config import EngineConfig
 
 
 class FixedParams:

@@ -82,12 +82,12 @@ def _readable_t(data: bytes) -> float | None:
     return float(t) if type(t) in (int, float) and isfinite(t) else None
 
 
-class _NonFinite(Exception):
+class _NonFiniteLiteralError(Exception):
     pass
 
 
 def _refuse(constant: str) -> None:
-    raise _NonFinite(constant)
+    raise _NonFiniteLiteralError(constant)
 
 
 def _has_non_finite_literal(data: bytes) -> bool:
@@ -96,7 +96,7 @@ def _has_non_finite_literal(data: bytes) -> bool:
         return False
     try:
         json.loads(data, parse_constant=_refuse)
-    except _NonFinite:
+    except _NonFiniteLiteralError:
         return True
     except (ValueError, RecursionError):
         return False

@@ -1,24 +1,34 @@
-"""``adaptnav bench``: every figure the issues ask for, printed with the method that measured it."""
+"""``adaptnav bench``: every figure the issues ask for, printed with the method that measured it.
+
+Each benchmark is a module of this package with a ``run(args) -> int``: ``efficiency``,
+``throughput``, and those of the tuning, structure, accuracy and service work as they land.
+"""
 
 from __future__ import annotations
 
 import argparse
+import importlib
+
+BENCHMARKS = ("efficiency", "throughput", "tuning", "structure", "accuracy", "service")
+DEFAULT = ("efficiency", "throughput")
+
+
+def available() -> list[str]:
+    """The benchmarks this installation has."""
+    return [name for name in BENCHMARKS if importlib.util.find_spec(f"adaptnav.apps.bench.{name}") is not None]
 
 
 def run_bench(args: argparse.Namespace) -> int:
-    """Entry point of ``adaptnav bench [efficiency] [throughput] [--runs N] [--quick]``."""
-    unknown = set(args.which) - {"efficiency", "throughput"}
+    """Entry point of ``adaptnav bench [NAME ...] [--runs N] [--quick]``."""
+    which = args.which or list(DEFAULT)
+    unknown = [name for name in which if name not in available()]
     if unknown:
-        print(f"adaptnav bench: unknown benchmark {', '.join(sorted(unknown))} (efficiency, throughput)")
+        print(f"adaptnav bench: unknown benchmark {', '.join(unknown)} ({', '.join(available())})")
         return 2
-    if "efficiency" in args.which:
-        from adaptnav.apps.bench.efficiency import efficiency_rows, print_efficiency
-
-        runs = args.runs or (3 if args.quick else 20)
-        print_efficiency(efficiency_rows(runs=runs, duration=600.0 if args.quick else None))
-        print()
-    if "throughput" in args.which:
-        from adaptnav.apps.bench.throughput import measure, print_throughput
-
-        print_throughput(measure(repeat=1 if args.quick else 3, quick=args.quick))
-    return 0
+    status = 0
+    for i, name in enumerate(which):
+        if i:
+            print()
+        module = importlib.import_module(f"adaptnav.apps.bench.{name}")
+        status = max(status, module.run(args))
+    return status

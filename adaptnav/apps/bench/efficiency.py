@@ -108,3 +108,10 @@ def print_efficiency(rows: list[EfficiencyRow]) -> None:
     print(f"{'scenario':24s} {'priors':12s} {'efficiency':>10s} {'+-se':>8s} {'runs':>5s} {'NEES':>7s}")
     for r in rows:
         print(f"{r.scenario:24s} {r.priors:12s} {r.efficiency:10.4f} {r.se:8.4f} {r.runs:5d} {r.nees:7.3f}")
+
+
+def run(args) -> int:
+    """``adaptnav bench efficiency``."""
+    runs = args.runs or (3 if args.quick else 20)
+    print_efficiency(efficiency_rows(runs=runs, duration=600.0 if args.quick else None))
+    return 0

@@ -138,3 +138,9 @@ def print_throughput(r: Throughput) -> None:
           f"{'met' if r.engine_ratio >= ENGINE_TARGET_RATIO else 'NOT met'}")
     print(f"{'replay':10s} {r.replay:12.0f} {r.replay_ratio:11.2f}  >= {REPLAY_TARGET:.0f}/s: "
           f"{'met' if r.replay >= REPLAY_TARGET else 'NOT met'}")
+
+
+def run(args) -> int:
+    """``adaptnav bench throughput``."""
+    print_throughput(measure(repeat=1 if args.quick else 3, quick=args.quick))
+    return 0
