@@ -15,6 +15,7 @@ For every sample the engine accepted:
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from adaptnav.accuracy import INDICATORS, AccuracyIndicator, Indication
@@ -47,8 +48,8 @@ class Vehicle:
         self.presence = Presence()
         self.params = ParamState.uniform(config.motion_for(name), n_axes, config.motion_source(name))
         self.bank: FilterBank | None = None
-        self.history = ReorderHistory(config.reorder_window)
         self.policy: StructurePolicy = POLICIES[config.structure].from_config(name, config)
+        self.history = ReorderHistory(max(config.reorder_window, self.policy.lookback))
         self.tuner: Tuner = TUNERS[config.tuning].from_config(name, config)
         self.indicator: AccuracyIndicator = INDICATORS[config.accuracy].from_config(name, config)
         self.seq = 0
@@ -57,6 +58,8 @@ class Vehicle:
         self._steady = Mode.MEMORY
         self._proposal: ParamProposal | None = None
         """A proposal made while samples were finalised by a change of the model, applied next."""
+        self._isolating: tuple[str, float] | None = None
+        """(sensor, fault onset) of an isolation whose samples since the onset are to be taken out."""
 
     # -- structure ---------------------------------------------------------------------------------
     def _rebuild(self) -> list[Output]:
@@ -189,23 +192,52 @@ class Vehicle:
             outputs.append(self.param_report(t))
         if final_now:
             final.append(entry)
+        if self._isolating is not None:
+            self._retake_without(*self._isolating)
         if final:
             outputs += self._finalize(final)
         return outputs
+
+    def _retake_without(self, sensor: str, since: float) -> None:
+        """Take out of the estimate the samples of ``sensor`` since ``since`` (a fault's onset, found
+        later): go back to before the first sample at or after it that the history still holds, and
+        take the later samples again without that sensor's."""
+        self._isolating = None
+        later = self.history.take_later(math.nextafter(max(since, self.history.floor), -math.inf))
+        if not later:
+            return
+        self._rewind(later, keep=sensor)
+        published = self.seq, self.last_estimate, self._next_params_t
+        assert self.bank is not None
+        for e in later:
+            again = Entry(e.t, e.sensor, e.sample, self._mark(e.sensor))
+            self.history.record(again)
+            track = self.presence.tracks[e.sensor]
+            if e.sensor == sensor:
+                self.bank.predict(e.t)
+                if self.bank.integrated(sensor):
+                    self.bank.restart_integrator(sensor)
+                track.accept(e.t)
+                again.result = ((), False)
+            else:
+                self._step(track, e.sample, again)
+        self.seq, self.last_estimate, self._next_params_t = published
 
     def _mark(self, sensor: str) -> tuple:
         """The state that taking a sample of ``sensor`` changes, to go back to."""
         assert self.bank is not None
         return self.bank.mark(), self.presence.tracks[sensor].timing(), self.policy.mark(sensor)
 
-    def _rewind(self, later: list[Entry]) -> None:
-        """Go back to the state before the first of ``later``."""
+    def _rewind(self, later: list[Entry], keep: str | None = None) -> None:
+        """Go back to the state before the first of ``later`` (the structure policy's state of sensor
+        ``keep`` stays as it is: it has just decided about that sensor)."""
         assert self.bank is not None
         self.bank.rewind(later[0].mark[0])
         for e in reversed(later):
             _, timing, policy_mark = e.mark
             self.presence.tracks[e.sensor].restore_timing(timing)
-            self.policy.rewind(e.sensor, policy_mark)
+            if e.sensor != keep:
+                self.policy.rewind(e.sensor, policy_mark)
 
     def _step(self, track: SensorTrack, sample: SensorSample, entry: Entry) -> tuple[Estimate, list[Output]]:
         """Predict, judge, update; the estimate and the policy's events."""
@@ -217,13 +249,13 @@ class Vehicle:
         events: list[Output] = []
         results: tuple[UpdateResult, ...] = ()
         used = False
-        if track.in_use:
+        if track.present:
             interval = track.interval(t)
             if interval is not None and interval > 0.0:
                 innovations = bank.innovate(sensor, sample.value, interval)
                 verdict = self.policy.judge(sensor, sample, innovations, self.presence)
                 decision = verdict.decision
-                if decision is Decision.USE or decision is Decision.RESTORE:
+                if decision is Decision.RESTORE or (decision is Decision.USE and not track.isolated):
                     results = bank.apply(innovations)
                     used = True
                 else:
@@ -231,6 +263,8 @@ class Vehicle:
                 if decision is Decision.ISOLATE or decision is Decision.RESTORE:
                     track.isolated = decision is Decision.ISOLATE
                     self.structure_changed()
+                    if decision is Decision.ISOLATE and verdict.since is not None:
+                        self._isolating = (sensor, verdict.since)
                 events += verdict.events
             if bank.integrated(sensor):
                 bank.restart_integrator(sensor)

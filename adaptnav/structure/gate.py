@@ -33,6 +33,8 @@ class GatePolicy:
     """An outlier gate of ``gate`` sigmas per sensor, suspended while a sensor's innovations stay
     beyond it; ``gate=None`` uses every sample."""
 
+    lookback = 0.0
+
     def __init__(self, vehicle: str, gate: float | None) -> None:
         self.vehicle = vehicle
         self.gate = gate

@@ -42,7 +42,13 @@ USE = Verdict(Decision.USE)
 
 
 class StructurePolicy(Protocol):
-    """Decides use / leave out / isolate / restore for each measurement, with evidence."""
+    """Decides use / leave out / isolate / restore for each measurement, with evidence.
+
+    Samples of an isolated sensor are judged too (so that it can be watched in quarantine) but used
+    only with RESTORE. ``lookback`` is how far back (s of sample time) an ISOLATE's ``since`` may
+    reach: the vehicle keeps its states for that long."""
+
+    lookback: float
 
     def judge(self, sensor: str, sample: SensorSample, innovations: Sequence[Innovation],
               presence: Presence) -> Verdict:

@@ -32,8 +32,13 @@ class SensorTrack:
     """Left out of the structure by the structure policy (a fault)."""
 
     @property
+    def present(self) -> bool:
+        """Switched on and alive: its samples are judged (and used unless it is isolated)."""
+        return self.commanded_on and self.alive is not False
+
+    @property
     def in_use(self) -> bool:
-        return self.commanded_on and self.alive is not False and not self.isolated
+        return self.present and not self.isolated
 
     def interval(self, t: float) -> float | None:
         """The averaging interval of a sample at ``t``; None when it is unknown (the first sample
