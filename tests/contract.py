@@ -1,7 +1,8 @@
 """The offline replay contract (wire-v1), restated as a check the tests can run anywhere.
 
 Users' machines have no copy of the shared ``wire_check.py``; :func:`wire_contract_problems` checks
-the same properties, and a few more (log times, seq, prefix). :data:`WIRE_CHECK` is the shared
+the same properties, as strictly (a string or a boolean is not a number, an empty value and a badly
+named topic are malformed), and a few more (log times, seq, prefix). :data:`WIRE_CHECK` is the shared
 checker where a checkout has it beside the repository.
 """
 
@@ -14,9 +15,9 @@ from pathlib import Path
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
+from adaptnav.apps.simulate import write_simulation
 from adaptnav.io.mcap.recording import RecordingWriter, seconds_to_ns
 from adaptnav.sim import load_scenario, simulate
-from adaptnav.apps.simulate import write_simulation
 
 REPO = Path(__file__).resolve().parents[1]
 WIRE_CHECK = REPO.parent / "shared" / "tools" / "wire_check.py"
@@ -24,6 +25,10 @@ WIRE_CHECK = REPO.parent / "shared" / "tools" / "wire_check.py"
 
 
 _NAME = r"[A-Za-z0-9_-]{1,64}"
+MAX_PAYLOAD_BYTES = 65_536
+"""adaptnav's bound on a payload: a larger one is skipped (with an input_rejected event)."""
+MAX_ABS_TIME = 1e11
+"""adaptnav's bound on a sample time (s): a time beyond it is physically impossible."""
 _SENSOR_TOPIC = re.compile(rf"(?P<prefix>.+)/(?P<vehicle>{_NAME})/sensor/(?P<sensor>[^/]*)")
 _OUTPUT_TOPIC = re.compile(rf"(?P<prefix>.+)/(?P<vehicle>{_NAME})/(?P<kind>estimate|params|event)")
 _REQUIRED = ("t", "seq", "position", "velocity", "var_position", "var_velocity", "sensors", "mode")
@@ -41,27 +46,26 @@ def _per_axis(x):
     return x if isinstance(x, list) else [x]
 
 
-def _sample_t_and_axes(raw):
+def _sample_t_and_axes(raw, limits=True):
     """``(t, axis count)`` of a well-formed wire-v1 SensorSample payload, or None.
 
-    Well-formed as the contract's checker reads it: ``t`` anything float() takes to a finite
-    number, a known kind, a value that is a finite number or a non-empty list of them (JSON
-    booleans count as numbers); the optional hints do not matter.
+    Well-formed as wire-v1 states it: JSON; ``t`` and every ``value`` entry JSON numbers,
+    finite (not strings, not booleans, no NaN), a known kind, a non-empty value (a scalar is one axis); the
+    optional hints do not matter. With ``limits``, a payload beyond adaptnav's limits counts as malformed.
     """
+    if limits and len(raw) > MAX_PAYLOAD_BYTES:
+        return None
     try:
-        m = json.loads(raw)
-    except ValueError:
+        m = _strict_json(raw)
+    except (ValueError, RecursionError):
         return None
     if not isinstance(m, dict) or not {"t", "kind", "value"} <= m.keys():
         return None
-    try:
-        t = float(m["t"]) if not isinstance(m["t"], list | dict) else math.nan
-    except (TypeError, ValueError):
-        return None
     value = _per_axis(m["value"])
-    ok = (math.isfinite(t) and m["kind"] in ("position", "velocity", "acceleration")
-          and len(value) > 0 and all(isinstance(x, int | float) and math.isfinite(x) for x in value))
-    return (t, len(value)) if ok else None
+    ok = (_finite_number(m["t"]) and (not limits or abs(m["t"]) <= MAX_ABS_TIME)
+          and m["kind"] in ("position", "velocity", "acceleration")
+          and len(value) > 0 and all(_finite_number(x) for x in value))
+    return (float(m["t"]), len(value)) if ok else None
 
 
 def _strict_json(data):

@@ -11,7 +11,7 @@ import math
 import random
 import subprocess
 import sys
-from collections import defaultdict
+from collections import Counter, defaultdict
 
 import pytest
 from contract import REPO, WIRE_CHECK, _messages, wire_contract_problems, write_raw
@@ -19,11 +19,12 @@ from mcap.reader import make_reader
 
 from adaptnav.apps.cli import main as cli_main
 from adaptnav.engine import Engine
-from adaptnav.io import replay as replay_module
+from adaptnav.apps import replay as replay_module
 from adaptnav.io.mcap.recording import RecordingWriter, read_recording, seconds_to_ns
 from adaptnav.wire.encode import encode_command, encode_estimate, encode_event, encode_sample, encode_truth
 from adaptnav.apps.progress import track
-from adaptnav.apps.replay import ReplayStats, replay, replay_messages
+from adaptnav.apps.replay import replay, replay_messages
+from adaptnav.wire.ingest import Ingest
 from adaptnav.types import Command, Estimate, Event, SensorSample, Truth
 
 # ---------------------------------------------------------------- recordings
@@ -184,36 +185,43 @@ def test_two_replays_of_one_input_are_byte_identical(clean_run, tmp_path):
 
 # ---------------------------------------------------------------- bad input
 
-# Malformed samples that the shared wire_check also calls malformed: (vehicle, sensor, t, payload, reason).
+# Malformed samples, as strictly as wire-v1 states it (and the shared wire_check reads it):
+# (vehicle, sensor, t, payload, reason, code).
 SALT = [
-    ("v1", "gnss", 10.5, b'{"t":10.5,"kind":"position","value":[NaN,1]}', "non-finite value"),
-    ("v1", "gnss", 11.5, b'{"t":11.5,"kind":"position","value":["1","2"]}', "value not a number"),
-    ("v1", "dvl", 12.1, b'{"kind":"velocity","value":[1,2]}', "missing field 't'"),
-    ("v1", "dvl", 12.3, b'{"t":12.3,"kind":"velocity"}', "missing field 'value'"),
-    ("v1", "dvl", 13.0, b'{"t":13.0,"kind":"velocity","value":[0,0]}', "not after"),  # duplicate t
-    ("v1", "imu", 14.0, b'{"t":3.0,"kind":"acceleration","value":[0,0]}', "not after"),  # back in time
-    ("v1", "gnss", 15.5, b'{"t":15.5,"kind":"position","value":[1,2,3]}', "axes"),
-    ("v1", "gnss", 16.5, b'{"t":16.5,"kind":"position","value":5}', "axes"),
-    ("v1", "imu", 17.05, b"\x00\x9f garbage {", "not JSON"),
-    ("v1", "imu", 17.15, b'{"t":17.15,"kind":"gravity","value":[0,0]}', "unknown kind 'gravity'"),
-    ("v2", "gnss", 18.5, b'{"t":Infinity,"kind":"position","value":1}', "t not a finite number"),
-    ("v2", "dvl", 19.1, b'{"t":19.1,"kind":"velocity","value":[1e999]}', "non-finite value"),
-    ("v2", "dvl", 19.3, b"[19.3, 1]", "not a JSON object"),
+    ("v1", "gnss", 10.5, b'{"t":10.5,"kind":"position","value":[NaN,1]}', "non-finite value", "non_finite"),
+    ("v1", "gnss", 11.5, b'{"t":11.5,"kind":"position","value":["1","2"]}', "value not a number", "bad_value"),
+    ("v1", "dvl", 12.1, b'{"kind":"velocity","value":[1,2]}', "missing field 't'", "missing_field"),
+    ("v1", "dvl", 12.3, b'{"t":12.3,"kind":"velocity"}', "missing field 'value'", "missing_field"),
+    ("v1", "dvl", 13.0, b'{"t":13.0,"kind":"velocity","value":[0,0]}', "not after", "not_increasing"),  # duplicate
+    ("v1", "imu", 14.0, b'{"t":3.0,"kind":"acceleration","value":[0,0]}', "not after", "not_increasing"),  # back
+    ("v1", "gnss", 15.5, b'{"t":15.5,"kind":"position","value":[1,2,3]}', "axes", "axis_count"),
+    ("v1", "gnss", 16.5, b'{"t":16.5,"kind":"position","value":5}', "axes", "axis_count"),
+    ("v1", "imu", 17.05, b"\x00\x9f garbage {", "not JSON", "not_json"),
+    ("v1", "imu", 17.15, b'{"t":17.15,"kind":"gravity","value":[0,0]}', "unknown kind 'gravity'", "unknown_kind"),
+    ("v2", "gnss", 18.5, b'{"t":Infinity,"kind":"position","value":1}', "non-finite value", "non_finite"),
+    ("v2", "dvl", 19.1, b'{"t":19.1,"kind":"velocity","value":[1e999]}', "non-finite value", "non_finite"),
+    ("v2", "dvl", 19.3, b"[19.3, 1]", "not a JSON object", "not_object"),
+    ("v1", "gnss", 20.5, b'{"t":20.5,"kind":"position","value":[true,false]}', "value not a number", "bad_value"),
+    ("v1", "gnss", 21.5, b'{"t":"21.5","kind":"position","value":[1,2]}', "t not a finite number", "bad_time"),
+    ("v2", "gnss", 22.5, b'{"t":22.5,"kind":"position","value":[]}', "value has no axes", "empty_value"),
+    ("v1", "gnss 1", 23.5, b'{"t":23.5,"kind":"position","value":[1,2]}', "sensor name 'gnss 1'", "bad_name"),
+    ("v1", "gnss", 23.6, b'{"t":23.6,"kind":"position","value":[' + b"[" * 5000 + b"]" * 5000 + b"]}",
+     "value not a number", "bad_value"),
 ]
-# Odd but well-formed as the contract's checker reads them: each gets its estimate.
+# Well-formed, but beyond adaptnav's limits (wire-v1: "physically impossible" messages are skipped too).
+BEYOND_LIMITS = [
+    ("v1", "gnss", 23.7, b'{"t":23.7,"kind":"position","value":[1,2],"pad":"' + b"x" * 70000 + b'"}',
+     "bytes, limit", "too_large"),
+    ("v1", "gnss2", 23.8, b'{"t":1e308,"kind":"position","value":[1,2]}', "beyond", "time_implausible"),
+]
+# Malformed hints are dropped, not the sample: each of these gets its estimate.
 ODD_BUT_WELL_FORMED = [
-    ("v1", "gnss", 20.5, b'{"t":20.5,"kind":"position","value":[true,false]}', ""),
-    ("v1", "gnss", 21.5, b'{"t":"21.5","kind":"position","value":[1,2],"std":[-1,0],"seq":"x"}', ""),
-]
-# Rejected although the shared checker would call them well-formed (see test_io_messages).
-LAX_SALT = [
-    ("v2", "gnss", 22.5, b'{"t":22.5,"kind":"position","value":[]}', "value has no axes"),
-    ("v1", "gnss 1", 23.5, b'{"t":23.5,"kind":"position","value":[1,2]}', "sensor name 'gnss 1'"),
+    ("v1", "gnss", 24.5, b'{"t":24.5,"kind":"position","value":[1,2],"std":[-1,0],"seq":"x"}', "", ""),
 ]
 BAD_COMMANDS = [
-    ("v1", 24.0, b'{"type":"sensor_off","sensor":"a b"}', "command: sensor not a name"),
-    ("v1", 25.0, b'{"sensor":"gnss"}', "command: missing field 'type'"),
-    ("v2", 26.0, b'{"type":"self_destruct","t":26.0}', "unknown command 'self_destruct'"),
+    ("v1", 25.0, b'{"type":"sensor_off","sensor":"a b"}', "command: sensor not a name", "bad_name"),
+    ("v1", 25.5, b'{"sensor":"gnss"}', "command: missing field 'type'", "missing_field"),
+    ("v2", 26.0, b'{"type":"self_destruct","t":26.0}', "unknown command 'self_destruct'", "unknown_command"),
 ]
 # Ignored: not read by replay at all.
 OLD_ESTIMATE = Estimate("v1", 27.0, 1, (0.0,), (0.0,), (1.0,), (1.0,), (), "normal")
@@ -224,8 +232,8 @@ FOREIGN = [
 
 
 def _salted(path, salt):
-    extra = [(v, f"sensor/{s}", t, data) for v, s, t, data, _ in salt]
-    extra += [(v, "command", t, data) for v, t, data, _ in BAD_COMMANDS]
+    extra = [(v, f"sensor/{s}", t, data) for v, s, t, data, _, _ in salt]
+    extra += [(v, "command", t, data) for v, t, data, _, _ in BAD_COMMANDS]
     extra += [(v, kind, t, data) for v, kind, t, data in FOREIGN]
     return _write_simulated(path, extra=extra)
 
@@ -233,7 +241,7 @@ def _salted(path, salt):
 @pytest.fixture(scope="module")
 def salted_run(tmp_path_factory):
     d = tmp_path_factory.mktemp("salted")
-    inp = _salted(d / "in.mcap", SALT + LAX_SALT + ODD_BUT_WELL_FORMED)
+    inp = _salted(d / "in.mcap", SALT + BEYOND_LIMITS + ODD_BUT_WELL_FORMED)
     stats = replay(inp, d / "out.mcap")
     return inp, d / "out.mcap", stats
 
@@ -243,21 +251,23 @@ def test_a_salted_replay_meets_the_contract(salted_run):
     assert wire_contract_problems(inp, out) == []
 
 
-def test_every_bad_message_gets_exactly_one_input_rejected_event_with_its_reason(salted_run):
+def test_every_bad_message_gets_exactly_one_input_rejected_event_with_its_reason_and_code(salted_run):
     _, out, stats = salted_run
     outputs = _outputs(out)
     rejected = {vehicle: [e for _, e in outputs[f"adaptnav/{vehicle}/event"] if e["type"] == "input_rejected"]
                 for vehicle in ("v1", "v2")}
-    bad = [(v, t, why) for v, _, t, _, why in SALT + LAX_SALT]
-    bad += [(v, t, why) for v, t, _, why in BAD_COMMANDS]
+    bad = [(v, t, why, code) for v, _, t, _, why, code in SALT + BEYOND_LIMITS]
+    bad += [(v, t, why, code) for v, t, _, why, code in BAD_COMMANDS]
     assert sum(map(len, rejected.values())) == len(bad) == stats.rejected
-    log_times = {seconds_to_ns(t) for _, t, _ in bad}
-    for vehicle, t, reason in bad:
+    log_times = {seconds_to_ns(t) for _, t, _, _ in bad}
+    for vehicle, t, reason, code in bad:
         (event,) = [e for log_time, e in outputs[f"adaptnav/{vehicle}/event"]
                     if log_time == seconds_to_ns(t) and e["type"] == "input_rejected"]
-        assert reason in event["detail"], (reason, event)
+        assert reason in event["detail"] and event["code"] == code, (reason, code, event)
     assert all(log_time in log_times for v in ("v1", "v2") for log_time, e in outputs[f"adaptnav/{v}/event"]
                if e["type"] == "input_rejected")
+    assert sum(stats_count for stats_count in Counter(e["code"] for es in rejected.values() for e in es).values()) \
+        == len(bad)
 
 
 def test_rejections_carry_the_sample_time_when_it_is_readable(salted_run):
@@ -268,7 +278,7 @@ def test_rejections_carry_the_sample_time_when_it_is_readable(salted_run):
 
 def test_salted_stats_count_what_was_read(salted_run):
     _, _, stats = salted_run
-    n_bad = len(SALT) + len(LAX_SALT)
+    n_bad = len(SALT) + len(BEYOND_LIMITS)
     n_odd = len(ODD_BUT_WELL_FORMED)
     assert stats.samples == 1320 + n_odd + n_bad and stats.estimates == 1320 + n_odd
     assert stats.commands == 2 + len(BAD_COMMANDS) and stats.ignored == 2 * 61 + len(FOREIGN)
@@ -325,9 +335,10 @@ def test_outputs_do_not_depend_on_the_batch_size(salted_run, monkeypatch):
     assert len(list(read_recording(inp))) > 5 * replay_module.BATCH
     for size in (1, 7, 1000):
         monkeypatch.setattr(replay_module, "BATCH", size)
-        stats = ReplayStats()
-        assert list(replay_messages(read_recording(inp), Engine(), stats)) == expected, size
-        assert stats.estimates == 1322 and stats.rejected == 18
+        ingest = Ingest()
+        assert list(replay_messages(read_recording(inp), ingest)) == expected, size
+        assert ingest.stats.estimates == 1320 + len(ODD_BUT_WELL_FORMED)
+        assert ingest.stats.rejected == len(SALT) + len(BEYOND_LIMITS) + len(BAD_COMMANDS)
 
 
 class _InputFailedError(Exception):
@@ -342,12 +353,13 @@ def _failing_after(messages, n):
 @pytest.mark.parametrize("n", [0, 1, 255, 256, 257, 1000])
 def test_a_failing_input_gets_the_outputs_of_every_message_before_the_failure(clean_run, n):
     messages = list(read_recording(clean_run[0]))
-    complete = list(replay_messages(messages[:n], Engine()))
-    stats = ReplayStats()
+    complete = list(replay_messages(messages[:n], Ingest()))
+    ingest = Ingest()
     got = []
     with pytest.raises(_InputFailedError):
-        got.extend(replay_messages(_failing_after(messages, n), Engine(), stats))
+        got.extend(replay_messages(_failing_after(messages, n), ingest))
     assert got == complete
+    stats = ingest.stats
     assert stats.messages == n and stats.estimates == sum(key.endswith("/estimate") for key, _, _ in got)
 
 

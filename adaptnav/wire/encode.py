@@ -8,6 +8,7 @@ Estimates, the hot path, are checked by hand; the other payloads against their p
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Callable, Mapping
 from math import isfinite
 from typing import Any
@@ -24,12 +25,24 @@ from adaptnav.wire.schema import (
     TruthMessage,
 )
 
-_encode = msgspec.json.Encoder().encode
+
+def _plain(obj: Any) -> Any:
+    """What msgspec writes for a value it does not know: a numpy number or a str subclass by value."""
+    if isinstance(obj, str):
+        return str(obj)
+    if isinstance(obj, numbers.Integral):
+        return int(obj)
+    if isinstance(obj, numbers.Real):
+        return float(obj)
+    raise TypeError(f"cannot encode {type(obj).__name__} as JSON")
+
+
+_encode = msgspec.json.Encoder(enc_hook=_plain).encode
 
 
 def _finite(x: Any) -> bool:
     """Whether every number in a JSON-able value is finite."""
-    if type(x) is float:
+    if isinstance(x, float):
         return isfinite(x)
     if isinstance(x, Mapping):
         return all(_finite(v) for v in x.values())

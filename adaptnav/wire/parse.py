@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import re
+from collections.abc import Callable
 from math import isfinite
 from typing import Annotated, Any, NamedTuple
 
@@ -35,12 +36,16 @@ class Rejection(NamedTuple):
     t: float | None = None
 
 
+_ABSENT = msgspec.Raw()
+"""An optional hint that is not there (an empty Raw is false)."""
+
+
 class _Sample(msgspec.Struct):
     t: float
     kind: str
     value: Annotated[list[float], Meta(min_length=1)] | float
-    seq: Any = None
-    std: Any = None
+    seq: msgspec.Raw = _ABSENT
+    std: msgspec.Raw = _ABSENT
 
 
 class _Command(msgspec.Struct):
@@ -79,7 +84,10 @@ def _readable_t(data: bytes) -> float | None:
         t = _decode_time(data).t
     except (msgspec.MsgspecError, RecursionError):
         return None
-    return float(t) if type(t) in (int, float) and isfinite(t) else None
+    try:
+        return float(t) if type(t) in (int, float) and isfinite(t) else None
+    except OverflowError:  # an integer beyond float range
+        return None
 
 
 class _NonFiniteLiteralError(Exception):
@@ -107,15 +115,31 @@ def _without_constants(data: bytes) -> bytes:
     return data.replace(b"-Infinity", b"null").replace(b"Infinity", b"null").replace(b"NaN", b"null")
 
 
-def _rejection(error: Exception, data: bytes) -> Rejection:
-    """The code and reason of a msgspec error."""
+def _rejection(error: Exception, data: bytes, decode: Callable[[bytes], Any]) -> Any:
+    """The code and reason of a msgspec error of ``decode(data)``; the decoded message after all if the
+    error was only a NaN or Infinity (not JSON) in a field that may be null."""
     if isinstance(error, RecursionError):
         return Rejection(Code.NOT_JSON, "nested too deeply")
     text = str(error)
     if not isinstance(error, msgspec.ValidationError):
-        if _has_non_finite_literal(data):
-            return Rejection(Code.NON_FINITE, "non-finite value", _readable_t(_without_constants(data)))
-        return Rejection(Code.NOT_JSON, "not JSON")
+        encoding = json.detect_encoding(data)
+        if encoding != "utf-8":  # JSON in UTF-16 or UTF-32 (RFC 8259 section 8.1): read it all the same
+            try:
+                return decode(data.decode(encoding).encode())
+            except (UnicodeError, msgspec.MsgspecError, RecursionError) as again:
+                return _rejection(again, data.decode(encoding, "replace").encode(), decode)
+        if not _has_non_finite_literal(data):
+            return Rejection(Code.NOT_JSON, "not JSON")
+        # Which field holds the NaN or Infinity: decode again with them as nulls. If that succeeds,
+        # they were in fields that may be null (optional hints, later additions): dropped.
+        nulled = _without_constants(data)
+        try:
+            return decode(nulled)
+        except (msgspec.MsgspecError, RecursionError) as again:
+            where = _WHERE.search(str(again))
+            if where and where["field"] == "t":
+                return Rejection(Code.BAD_TIME, "t not a finite number")
+        return Rejection(Code.NON_FINITE, "non-finite value", _readable_t(nulled))
     t = _readable_t(data)
     if text.startswith("Expected `object`"):
         return Rejection(Code.NOT_OBJECT, "not a JSON object")
@@ -132,40 +156,66 @@ def _rejection(error: Exception, data: bytes) -> Rejection:
     return Rejection(code, reason, t)
 
 
+def _as_bytes(data: bytes | str) -> bytes:
+    return data.encode("utf-8", "surrogatepass") if isinstance(data, str) else data
+
+
 def parse_sample(data: bytes, max_bytes: int = MAX_PAYLOAD_BYTES) -> SensorSample | Rejection:
     """Validate one SensorSample payload (stateless checks only)."""
+    data = _as_bytes(data)
     if len(data) > max_bytes:
         return Rejection(Code.TOO_LARGE, f"payload of {len(data)} bytes, limit {max_bytes}")
     try:
         m = _decode_sample(data)
     except (msgspec.MsgspecError, RecursionError) as error:
-        return _rejection(error, data)
+        m = _rejection(error, data, _decode_sample)
+        if type(m) is Rejection:
+            return m
     if m.kind not in _KINDS:
         return Rejection(Code.UNKNOWN_KIND, f"unknown kind '{_show(m.kind)}'", m.t)
     value = m.value
     value = tuple(value) if type(value) is list else (value,)
-    std = m.std
-    return SensorSample(m.t, m.kind, value, _hint_seq(m.seq), None if std is None else _hint_std(std, len(value)))
+    seq, std = m.seq, m.std
+    return SensorSample(m.t, m.kind, value, _hint_seq(seq) if seq else None,
+                        _hint_std(std, len(value)) if std else None)
 
 
-def _hint_seq(seq: Any) -> int | None:
-    return seq if type(seq) is int and seq >= 0 else None
+def _hint(raw: msgspec.Raw) -> Any:
+    """An optional hint's value, or None when it is not JSON this decoder takes."""
+    try:
+        return msgspec.json.decode(raw)
+    except (msgspec.MsgspecError, RecursionError):
+        return None
 
 
-def _hint_std(std: Any, axes: int) -> tuple[float, ...] | None:
+_MAX_SEQ = 2**63 - 1
+
+
+def _hint_seq(raw: msgspec.Raw) -> int | None:
+    seq = _hint(raw)
+    return seq if type(seq) is int and 0 <= seq <= _MAX_SEQ else None
+
+
+def _hint_std(raw: msgspec.Raw, axes: int) -> tuple[float, ...] | None:
+    std = _hint(raw)
     items = std if type(std) is list else [std]
     if len(items) != axes or not all(type(x) in (int, float) for x in items):
         return None
-    values = tuple(float(x) for x in items)
+    try:
+        values = tuple(float(x) for x in items)
+    except OverflowError:
+        return None
     return values if all(isfinite(x) and x > 0.0 for x in values) else None
 
 
 def parse_command(data: bytes, max_bytes: int = MAX_PAYLOAD_BYTES) -> Command | Rejection:
     """Validate one Command payload."""
+    data = _as_bytes(data)
     if len(data) > max_bytes:
         return Rejection(Code.TOO_LARGE, f"payload of {len(data)} bytes, limit {max_bytes}")
     try:
         m = _decode_command(data)
     except (msgspec.MsgspecError, RecursionError) as error:
-        return _rejection(error, data)
+        m = _rejection(error, data, _decode_command)
+        return m if type(m) is Rejection else Rejection(Code.NON_FINITE, "non-finite value")
     return Command(m.type, m.sensor, m.t)

@@ -1,4 +1,5 @@
-"""wire-v1 messages: parsing with reasons, encoding round trips, JSON Schemas, key expressions."""
+"""wire-v1 messages: strict parsing with codes and reasons, encoding round trips, JSON Schemas, key
+expressions."""
 
 import importlib.util
 import json
@@ -10,18 +11,21 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from contract import _sample_t_and_axes
 
-from adaptnav.io.messages import (
-    MESSAGE_MODELS,
+from adaptnav.types import (
     NAME_PATTERN,
-    Rejection,
-    TopicParts,
-    _checked_sample,
-    _loads,
-    decode_estimate,
-    decode_event,
-    decode_params,
-    decode_truth,
+    Code,
+    Command,
+    Estimate,
+    Event,
+    ParamReport,
+    ParamValue,
+    SensorSample,
+    Truth,
+    is_name,
+)
+from adaptnav.wire.encode import (
     encode_command,
     encode_estimate,
     encode_event,
@@ -29,14 +33,17 @@ from adaptnav.io.messages import (
     encode_params,
     encode_sample,
     encode_truth,
-    is_name,
-    json_schema,
-    parse_command,
-    parse_sample,
-    parse_topic,
-    topic,
 )
-from adaptnav.types import Command, Estimate, Event, ParamReport, ParamValue, SensorSample, Truth
+from adaptnav.wire.keys import TopicParts, parse_topic, topic
+from adaptnav.wire.parse import Rejection, parse_command, parse_sample
+from adaptnav.wire.schema import (
+    MESSAGE_MODELS,
+    decode_estimate,
+    decode_event,
+    decode_params,
+    decode_truth,
+    json_schema,
+)
 
 WIRE_CHECK = Path(__file__).resolve().parents[2] / "shared" / "tools" / "wire_check.py"
 
@@ -53,12 +60,7 @@ GOOD_SAMPLES = [
     ('{"t":1,"kind":"position","value":[5],"frame":"ned","quality":{"hdop":0.9}}',
      SensorSample(1.0, "position", (5.0,))),
     (b'  {"value":[1],"kind":"position","t":2}\n', SensorSample(2.0, "position", (1.0,))),
-    # what the contract's checker counts as well-formed is accepted: t read with float(), booleans
-    # counted as numbers
-    (b'{"t":1,"kind":"position","value":[true]}', SensorSample(1.0, "position", (1.0,))),
-    (b'{"t":1,"kind":"position","value":false}', SensorSample(1.0, "position", (0.0,))),
-    (b'{"t":true,"kind":"position","value":1}', SensorSample(1.0, "position", (1.0,))),
-    (b'{"t":"1.5","kind":"position","value":1}', SensorSample(1.5, "position", (1.0,))),
+    (b'{"t":1,"kind":"position","value":[1' + b"0" * 300 + b"]}", SensorSample(1.0, "position", (1e300,))),
     # malformed optional hints are dropped, not the sample
     (b'{"t":2,"kind":"position","value":1,"seq":1.0}', SensorSample(2.0, "position", (1.0,))),
     (b'{"t":2,"kind":"position","value":1,"seq":-1}', SensorSample(2.0, "position", (1.0,))),
@@ -69,6 +71,12 @@ GOOD_SAMPLES = [
     (b'{"t":2,"kind":"position","value":1,"std":[NaN]}', SensorSample(2.0, "position", (1.0,))),
     (b'{"t":2,"kind":"position","value":1,"std":[]}', SensorSample(2.0, "position", (1.0,))),
     (b'{"t":2,"kind":"position","value":[1,2],"std":[1]}', SensorSample(2.0, "position", (1.0, 2.0))),
+    (b'{"t":2,"kind":"position","value":1,"std":1e400,"seq":1' + b"0" * 400 + b"}",
+     SensorSample(2.0, "position", (1.0,))),
+    (b'{"t":2,"kind":"position","value":[1],"std":[1,Infinity],"later":NaN}', SensorSample(2.0, "position", (1.0,))),
+    # JSON in UTF-16 or UTF-32 is JSON too (RFC 8259 section 8.1)
+    ('{"t":1,"kind":"position","value":[1]}'.encode("utf-16"), SensorSample(1.0, "position", (1.0,))),
+    ('{"t":1,"kind":"position","value":[1]}'.encode("utf-32-le"), SensorSample(1.0, "position", (1.0,))),
 ]
 
 
@@ -80,46 +88,57 @@ def test_well_formed_samples_parse_to_the_engine_dataclass(data, expected):
 
 
 BAD_SAMPLES = [
-    (b'{"t":1,"kind":"position","value":[NaN]}', "non-finite value", 1.0),
-    (b'{"t":1,"kind":"position","value":[1,Infinity]}', "non-finite value", 1.0),
-    (b'{"t":1,"kind":"position","value":-Infinity}', "non-finite value", 1.0),
-    (b'{"t":1,"kind":"position","value":[1e400]}', "non-finite value", 1.0),
-    (b'{"t":1,"kind":"position","value":"3.5"}', "value not a number or a list of numbers", 1.0),
-    (b'{"t":1,"kind":"position","value":["3.5"]}', "value not a number or a list of numbers", 1.0),
-    (b'{"t":1,"kind":"position","value":[[1,2]]}', "value not a number or a list of numbers", 1.0),
-    (b'{"t":1,"kind":"position","value":{"x":1}}', "value not a number or a list of numbers", 1.0),
-    (b'{"t":1,"kind":"position","value":null}', "value not a number or a list of numbers", 1.0),
-    (b'{"t":1,"kind":"position","value":[1' + b"0" * 400 + b"]}", "value not a number or a list of numbers",
-     1.0),
-    (b'{"t":1,"kind":"position","value":[]}', "value has no axes", 1.0),
-    (b'{"t":NaN,"kind":"position","value":1}', "t not a finite number", None),
-    (b'{"t":1e999,"kind":"position","value":1}', "t not a finite number", None),
-    (b'{"t":null,"kind":"position","value":1}', "t not a finite number", None),
-    (b'{"kind":"position","value":1}', "missing field 't'", None),
-    (b'{"t":2,"value":1}', "missing field 'kind'", 2.0),
-    (b'{"t":2,"kind":"position"}', "missing field 'value'", 2.0),
-    (b'{"t":2,"kind":"altitude","value":1}', "unknown kind 'altitude'", 2.0),
-    (b'{"t":2,"kind":"Position","value":1}', "unknown kind 'Position'", 2.0),
-    (b'{"t":2,"kind":3,"value":1}', "unknown kind '3'", 2.0),
-    (b'{"t":2,"kind":["position"],"value":1}', "unknown kind '[\"position\"]'", 2.0),
-    (b"garbage \x00\xff", "not JSON", None),
-    (b"", "not JSON", None),
-    (b'{"t":1,"kind":"position","value":[1,2]', "not JSON", None),
-    (b"\xff\xfe{}", "not JSON", None),
-    (b"[1, 2]", "not a JSON object", None),
-    (b"3.5", "not a JSON object", None),
-    (b"null", "not a JSON object", None),
-    (b'"position"', "not a JSON object", None),
+    (b'{"t":1,"kind":"position","value":[NaN]}', Code.NON_FINITE, "non-finite value", 1.0),
+    (b'{"t":1,"kind":"position","value":[1,Infinity]}', Code.NON_FINITE, "non-finite value", 1.0),
+    (b'{"t":1,"kind":"position","value":-Infinity}', Code.NON_FINITE, "non-finite value", 1.0),
+    (b'{"t":1,"kind":"position","value":[1e400]}', Code.NON_FINITE, "non-finite value", 1.0),
+    (b'{"t":1,"kind":"position","value":[1' + b"0" * 400 + b"]}", Code.NON_FINITE, "non-finite value", 1.0),
+    (b'{"t":1,"kind":"position","value":"3.5"}', Code.BAD_VALUE, "value not a number or a list of numbers", 1.0),
+    (b'{"t":1,"kind":"position","value":["3.5"]}', Code.BAD_VALUE, "value not a number or a list of numbers", 1.0),
+    (b'{"t":1,"kind":"position","value":[[1,2]]}', Code.BAD_VALUE, "value not a number or a list of numbers", 1.0),
+    (b'{"t":1,"kind":"position","value":{"x":1}}', Code.BAD_VALUE, "value not a number or a list of numbers", 1.0),
+    (b'{"t":1,"kind":"position","value":null}', Code.BAD_VALUE, "value not a number or a list of numbers", 1.0),
+    (b'{"t":1,"kind":"position","value":[true]}', Code.BAD_VALUE, "value not a number or a list of numbers", 1.0),
+    (b'{"t":1,"kind":"position","value":false}', Code.BAD_VALUE, "value not a number or a list of numbers", 1.0),
+    (b'{"t":1,"kind":"position","value":[' + b"[" * 10000 + b"]" * 10000 + b"]}", Code.BAD_VALUE,
+     "value not a number or a list of numbers", None),  # (too deep to read its t)
+    (b'{"t":2,"kind":"position","value":1,"std":[' + b"[" * 5000 + b"]" * 5000 + b"]}", Code.NOT_JSON,
+     "nested too deeply", None),
+    (b'{"t":1,"kind":"position","value":[]}', Code.EMPTY_VALUE, "value has no axes", 1.0),
+    (b'{"t":NaN,"kind":"position","value":1}', Code.BAD_TIME, "t not a finite number", None),
+    (b'{"t":1e999,"kind":"position","value":1}', Code.BAD_TIME, "t not a finite number", None),
+    (b'{"t":null,"kind":"position","value":1}', Code.BAD_TIME, "t not a finite number", None),
+    (b'{"t":true,"kind":"position","value":1}', Code.BAD_TIME, "t not a finite number", None),
+    (b'{"t":"1.5","kind":"position","value":1}', Code.BAD_TIME, "t not a finite number", None),
+    (b'{"t":' + b"[" * 10000 + b"]" * 10000 + b',"kind":"position","value":1}', Code.BAD_TIME,
+     "t not a finite number", None),
+    (b'{"kind":"position","value":1}', Code.MISSING_FIELD, "missing field 't'", None),
+    (b'{"t":2,"value":1}', Code.MISSING_FIELD, "missing field 'kind'", 2.0),
+    (b'{"t":2,"kind":"position"}', Code.MISSING_FIELD, "missing field 'value'", 2.0),
+    (b'{"t":2,"kind":"altitude","value":1}', Code.UNKNOWN_KIND, "unknown kind 'altitude'", 2.0),
+    (b'{"t":2,"kind":"Position","value":1}', Code.UNKNOWN_KIND, "unknown kind 'Position'", 2.0),
+    (b'{"t":2,"kind":3,"value":1}', Code.UNKNOWN_KIND, "kind not a string", 2.0),
+    (b'{"t":2,"kind":["position"],"value":1}', Code.UNKNOWN_KIND, "kind not a string", 2.0),
+    (b"garbage \x00\xff", Code.NOT_JSON, "not JSON", None),
+    (b"", Code.NOT_JSON, "not JSON", None),
+    (b'{"t":1,"kind":"position","value":[1,2]', Code.NOT_JSON, "not JSON", None),
+    (b"\xff\xfe{}", Code.NOT_JSON, "not JSON", None),
+    (b"[" * 100000 + b"]" * 100000, Code.TOO_LARGE, "payload of 200000 bytes, limit 65536", None),
+    (b"[1, 2]", Code.NOT_OBJECT, "not a JSON object", None),
+    (b"3.5", Code.NOT_OBJECT, "not a JSON object", None),
+    (b"null", Code.NOT_OBJECT, "not a JSON object", None),
+    (b'"position"', Code.NOT_OBJECT, "not a JSON object", None),
+    (b"[" * 30000 + b"]" * 30000, Code.NOT_OBJECT, "not a JSON object", None),
 ]
 
 
-@pytest.mark.parametrize(("data", "reason", "t"), BAD_SAMPLES)
-def test_malformed_samples_are_rejected_with_a_short_reason_and_their_time(data, reason, t):
-    assert parse_sample(data) == Rejection(reason, t)
+@pytest.mark.parametrize(("data", "code", "reason", "t"), BAD_SAMPLES)
+def test_malformed_samples_are_rejected_with_a_code_a_short_reason_and_their_time(data, code, reason, t):
+    assert parse_sample(data) == Rejection(code, reason, t)
 
 
 def test_a_long_unknown_kind_is_shortened_in_the_reason():
-    r = parse_sample(json.dumps({"t": 1, "kind": "x" * 500, "value": 1}))
+    r = parse_sample(json.dumps({"t": 1, "kind": "x" * 500, "value": 1}).encode())
     assert isinstance(r, Rejection) and r.reason == f"unknown kind '{'x' * 37}...'"
 
 
@@ -130,22 +149,15 @@ def _load_wire_check():
     return module
 
 
-# The one payload the external checker calls well-formed and the engine cannot use: a vehicle's
-# axis count comes from its first sample, and no axes is not a count.
-WIRE_CHECK_IS_LAX_ABOUT = {b'{"t":1,"kind":"position","value":[]}'}
-
-
 @pytest.mark.skipif(not WIRE_CHECK.exists(), reason="the shared wire_check.py is not on this machine")
 def test_parse_sample_agrees_with_the_external_checker_on_what_is_well_formed():
     wire_check = _load_wire_check()
-    cases = [d for d, _ in GOOD_SAMPLES] + [d for d, _, _ in BAD_SAMPLES]
+    cases = [d for d, _ in GOOD_SAMPLES] + [d for d, _, _, _ in BAD_SAMPLES if len(d) < 65536]
     for data in cases:
         ours = not isinstance(parse_sample(data), Rejection)
         theirs, _, _ = wire_check.well_formed(data, -math.inf)
-        if data in WIRE_CHECK_IS_LAX_ABOUT:
-            assert theirs and not ours, data
-        else:
-            assert ours == theirs, data
+        assert ours == theirs, data
+
 
 
 # ---------------------------------------------------------------- Command parsing
@@ -159,15 +171,15 @@ BAD_SENSOR = f"sensor not a name matching {NAME_PATTERN}"
     (b'{"type":"reset","sensor":null,"t":null}', Command("reset")),
     (b'{"type":"sensor_on","sensor":"dvl","t":3}', Command("sensor_on", "dvl", 3.0)),
     (b'{"type":"calibrate","sensor":"imu","extra":1}', Command("calibrate", "imu")),
-    (b'{"type":"sensor_off","sensor":"a","t":"x"}', Rejection("t not a finite number", None)),
-    (b'{"type":"sensor_off","sensor":"a","t":NaN}', Rejection("t not a finite number", None)),
-    (b'{"type":"sensor_off","sensor":"a b","t":1}', Rejection(BAD_SENSOR, 1.0)),
-    (b'{"type":"sensor_off","sensor":7}', Rejection(BAD_SENSOR, None)),
-    (b'{"type":"","t":1}', Rejection("type not a non-empty string", 1.0)),
-    (b'{"type":5}', Rejection("type not a non-empty string", None)),
-    (b'{"sensor":"a"}', Rejection("missing field 'type'", None)),
-    (b"reset", Rejection("not JSON", None)),
-    (b'["reset"]', Rejection("not a JSON object", None)),
+    (b'{"type":"sensor_off","sensor":"a","t":"x"}', Rejection(Code.BAD_TIME, "t not a finite number", None)),
+    (b'{"type":"sensor_off","sensor":"a","t":NaN}', Rejection(Code.NON_FINITE, "non-finite value", None)),
+    (b'{"type":"sensor_off","sensor":"a b","t":1}', Rejection(Code.BAD_NAME, BAD_SENSOR, 1.0)),
+    (b'{"type":"sensor_off","sensor":7}', Rejection(Code.BAD_NAME, BAD_SENSOR, None)),
+    (b'{"type":"","t":1}', Rejection(Code.BAD_FIELD, "type not a non-empty string", 1.0)),
+    (b'{"type":5}', Rejection(Code.BAD_FIELD, "type not a non-empty string", None)),
+    (b'{"sensor":"a"}', Rejection(Code.MISSING_FIELD, "missing field 'type'", None)),
+    (b"reset", Rejection(Code.NOT_JSON, "not JSON", None)),
+    (b'["reset"]', Rejection(Code.NOT_OBJECT, "not a JSON object", None)),
 ])
 def test_commands_parse_or_are_rejected(data, expected):
     assert parse_command(data) == expected
@@ -182,9 +194,9 @@ PARAMS = ParamReport(
     motion={"C2": ParamValue(100.0, 0.0), "beta": ParamValue(1e-3, 2e-4)},
     sensors={"gnss": {"sigma2": ParamValue(1e6, 5e4)}, "dvl": {"B2": ParamValue(0.01, 0.001),
                                                                "sigma2": ParamValue(0.5, 0.0)}},
-    source="estimated",
+    source="learned",
 )
-EVENT = Event("v1", 4.0, "input_rejected", "gnss", 'non-finite value "x"\n')
+EVENT = Event("v1", 4.0, "input_rejected", "gnss", 'non-finite value "x"\n', "non_finite")
 
 
 def test_estimate_bytes_are_compact_with_the_spec_field_order():
@@ -226,13 +238,13 @@ def test_params_bytes_do_not_depend_on_dict_insertion_order():
         motion={"beta": PARAMS.motion["beta"], "C2": PARAMS.motion["C2"]},
         sensors={"dvl": {"sigma2": ParamValue(0.5, 0.0), "B2": ParamValue(0.01, 0.001)},
                  "gnss": PARAMS.sensors["gnss"]},
-        source="estimated",
+        source="learned",
     )
     assert shuffled == PARAMS and encode_params(shuffled) == encode_params(PARAMS)
     assert json.loads(encode_params(PARAMS))["sensors"]["dvl"]["B2"] == {"value": 0.01, "se": 0.001}
 
 
-def test_numpy_floats_encode_exactly_like_python_floats():
+def test_numpy_numbers_encode_exactly_like_python_numbers():
     as_numpy = Estimate("v1", np.float64(12.5), 3, tuple(np.array([1.0, -2.0])), tuple(np.array([0.5, 0.25])),
                         tuple(np.array([4.0, 9.0])), tuple(np.array([0.01, 0.0])), ("gnss", "dvl"), "normal")
     assert encode_estimate(as_numpy) == encode_estimate(EST)
@@ -272,7 +284,7 @@ def test_encoding_an_invalid_value_raises_instead_of_writing_it(encode):
 
 def test_encoding_is_deterministic():
     assert encode_estimate(EST) == encode_estimate(Estimate(*[getattr(EST, f) for f in EST._fields]))
-    same_event = Event("v1", 4.0, "input_rejected", "gnss", 'non-finite value "x"\n')
+    same_event = Event("v1", 4.0, "input_rejected", "gnss", 'non-finite value "x"\n', "non_finite")
     assert encode_event(EVENT) == encode_event(same_event)
 
 
@@ -494,6 +506,13 @@ def _random_float(rng):
     ])()
 
 
+def _same_payload(ours, reference):
+    """Both bytes with equal JSON values (field order included), or the same exception type."""
+    if isinstance(ours, bytes) and isinstance(reference, bytes):
+        return list(json.loads(ours).items()) == list(json.loads(reference).items())
+    return ours == reference
+
+
 def _random_estimate(rng):
     axes = rng.choice([1, 1, 2, 2, 3, 4])
     n = axes if rng.random() > 0.02 else axes + 1
@@ -512,13 +531,13 @@ def _random_estimate(rng):
                     sensors, mode)
 
 
-def test_estimate_bytes_are_the_json_encoders_for_random_estimates():
+def test_estimate_payloads_hold_the_json_encoders_values_for_random_estimates():
     rng = random.Random(2)
     outcomes = Counter()
     for _ in range(20000):
         e = _random_estimate(rng)
         ours, reference = _outcome(encode_estimate, e), _outcome(_json_estimate, e)
-        assert ours == reference, e
+        assert _same_payload(ours, reference), e
         outcomes[type(ours).__name__] += 1
     assert outcomes["bytes"] > 10000 and outcomes["type"] > 1000  # both well-formed and refused ones
 
@@ -532,18 +551,23 @@ class _Name(str):
     Estimate("v", 1, 2, (1.0,), (2.0,), (3.0,), (4.0,), ("a",), "m"),
     Estimate("v", 1.0, True, (1.0,), (2.0,), (3.0,), (4.0,), ("a",), "m"),  # booleans
     Estimate("v", 1.0, 2, (True,), (2.0,), (3.0,), (4.0,), ("a",), "m"),
-    Estimate("v", 1.0, np.int64(2), (1.0,), (2.0,), (3.0,), (4.0,), ("a",), "m"),  # not JSON-encodable
     Estimate("v", np.float64(1.5), 2, (np.float64(-0.0),), (2.0,), (np.float64(3.0),), (4.0,), ("a",), "m"),
     Estimate("v", 1.0, 2, [1.0, 2.0], [2.0, 3.0], [3.0, 3.0], [4.0, 4.0], ["a", "b"], "m"),  # lists
     Estimate("v", 1.0, 2, (1.0,), (2.0,), (3.0,), (4.0,), ("a", None, 3), "m"),  # not names
     Estimate("v", 1.0, 2, (1.0,), (2.0,), (3.0,), (4.0,), (["a"],), "m"),  # unhashable
-    Estimate("v", 1.0, 2, (1.0,), (2.0,), (3.0,), (4.0,), (_Name("a"),), _Name("m")),
     Estimate("v", 1.0, 2, (1.0,), (2.0,), (3.0,), (4.0,), ("a",), None),
     Estimate("v", 1.0, 2, (1e308,), (1e308,), (1e308,), (1e308,), ("a",), "m"),  # a sum that overflows
     Estimate("v", 1.0, 2, (1.0,), (2.0,), ("3",), (4.0,), ("a",), "m"),
 ])
 def test_estimates_with_odd_types_encode_as_the_json_encoder_does(e):
-    assert _outcome(encode_estimate, e) == _outcome(_json_estimate, e)
+    assert _same_payload(_outcome(encode_estimate, e), _outcome(_json_estimate, e))
+
+
+def test_numpy_numbers_and_string_subclasses_are_written_by_value():
+    e = Estimate("v", 1.0, np.int64(2), (np.float32(0.5),), (2.0,), (3.0,), (4.0,), (_Name("a"),), _Name("m"))
+    assert json.loads(encode_estimate(e)) == {"t": 1.0, "seq": 2, "position": [0.5], "velocity": [2.0],
+                                              "var_position": [3.0], "var_velocity": [4.0], "sensors": ["a"],
+                                              "mode": "m"}
 
 
 def _random_sample_payload(rng):
@@ -581,33 +605,18 @@ def _random_sample_payload(rng):
     ])()
 
 
-def _checked(data):
-    """parse_sample's decision taken by the general checks alone."""
-    try:
-        m = json.loads(data)
-    except ValueError:
-        return Rejection("not JSON")
-    return _checked_sample(m)
-
-
-def test_parse_sample_decides_exactly_as_its_general_checks():
+def test_parse_sample_decides_as_the_restated_contract_on_random_payloads():
     rng = random.Random(5)
     outcomes = Counter()
     for _ in range(20000):
         data = _random_sample_payload(rng)
-        ours, reference = parse_sample(data), _checked(data)
-        assert ours == reference, data
-        if isinstance(ours, SensorSample):
-            assert [type(x) for x in (ours.t, *ours.value)] == [type(x) for x in (reference.t, *reference.value)]
-        outcomes[" ".join(ours.reason.split(" ")[:2]) if isinstance(ours, Rejection) else "accepted"] += 1
-    assert outcomes["accepted"] > 5000 and len(outcomes) == 8, outcomes
-
-
-@pytest.mark.parametrize("data", [
-    b'{"t":1}', b'{"t":1}  ', b' {"t":1}', b'{"t":1}x', b'{"t":1}{}', b'{"t":', b"{", b"{}", b'{"a":x}',
-    b'{"a":[1,x]}', b'{\x00"\x00}\x00', "{\"t\":1}".encode("utf-16-le"), b"\xff\xfe{\x00}\x00",
-    b'{"s":"\xc3\xa9"}', b'{"s":"\xff"}', b'{"s":"\xed\xa0\x80"}', b'{"s":"\\ud800"}', b'{"t":NaN}',
-    b'{"t":1e999}', b'{"a":1,"a":2}', "{\"é\":1}", bytearray(b'{"t":1}'), b"[1]", b"",
-])
-def test_the_quick_json_reading_is_json_loads(data):
-    assert repr(_outcome(_loads, data)) == repr(_outcome(json.loads, data))
+        ours = parse_sample(bytes(data) if isinstance(data, bytearray) else data)
+        reference = _sample_t_and_axes(data, limits=False)
+        assert isinstance(ours, SensorSample) == (reference is not None), data
+        if reference is not None:
+            assert (ours.t, len(ours.value)) == reference
+            value = json.loads(data)["value"]
+            assert list(ours.value) == (value if isinstance(value, list) else [value])
+            assert all(type(x) is float for x in (ours.t, *ours.value))
+        outcomes[ours.code if isinstance(ours, Rejection) else "accepted"] += 1
+    assert outcomes["accepted"] > 4000 and len(outcomes) >= 9, outcomes
