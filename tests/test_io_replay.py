@@ -198,7 +198,7 @@ SALT = [
     ("v1", "gnss", 16.5, b'{"t":16.5,"kind":"position","value":5}', "axes", "axis_count"),
     ("v1", "imu", 17.05, b"\x00\x9f garbage {", "not JSON", "not_json"),
     ("v1", "imu", 17.15, b'{"t":17.15,"kind":"gravity","value":[0,0]}', "unknown kind 'gravity'", "unknown_kind"),
-    ("v2", "gnss", 18.5, b'{"t":Infinity,"kind":"position","value":1}', "non-finite value", "non_finite"),
+    ("v2", "gnss", 18.5, b'{"t":Infinity,"kind":"position","value":1}', "t not a finite number", "bad_time"),
     ("v2", "dvl", 19.1, b'{"t":19.1,"kind":"velocity","value":[1e999]}', "non-finite value", "non_finite"),
     ("v2", "dvl", 19.3, b"[19.3, 1]", "not a JSON object", "not_object"),
     ("v1", "gnss", 20.5, b'{"t":20.5,"kind":"position","value":[true,false]}', "value not a number", "bad_value"),

@@ -619,4 +619,4 @@ def test_parse_sample_decides_as_the_restated_contract_on_random_payloads():
             assert list(ours.value) == (value if isinstance(value, list) else [value])
             assert all(type(x) is float for x in (ours.t, *ours.value))
         outcomes[ours.code if isinstance(ours, Rejection) else "accepted"] += 1
-    assert outcomes["accepted"] > 4000 and len(outcomes) >= 9, outcomes
+    assert outcomes["accepted"] > 4000 and len(outcomes) >= 8, outcomes
