@@ -50,7 +50,7 @@ class Limits(BaseModel):
     max_vehicles: int = Field(default=1000, ge=1)
     max_sensors: int = Field(default=32, ge=1)
     """Sensors per vehicle."""
-    max_axes: int = Field(default=16, ge=1)
+    max_axes: int = Field(default=64, ge=1)
     max_time_lead: float = Field(default=300.0, gt=0.0, allow_inf_nan=False)
     """How far (s) a sample's time may run ahead of its vehicle's newest sample, beyond the receive
     time that passed in between: a time further ahead is implausible and never becomes the clock."""

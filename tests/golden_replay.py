@@ -43,8 +43,9 @@ def golden_case(tmp: Path, name: str, salted: bool, replay) -> dict[str, dict]:
 if __name__ == "__main__":
     import tempfile
 
-    from adaptnav.sim import builtin_scenarios
     from golden_config import golden_replay
+
+    from adaptnav.sim import builtin_scenarios
 
     cases = {}
     with tempfile.TemporaryDirectory() as tmp:

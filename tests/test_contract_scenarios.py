@@ -11,6 +11,7 @@ from contract import WIRE_CHECK, record_scenario, wire_contract_problems
 from adaptnav.apps.replay import replay
 from adaptnav.sim import builtin_scenarios
 
+
 @pytest.mark.parametrize("salted", [False, True], ids=["clean", "salted"])
 @pytest.mark.parametrize("name", builtin_scenarios())
 def test_replay_meets_the_contract(tmp_path, name, salted):

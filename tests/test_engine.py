@@ -142,7 +142,7 @@ def test_parameters_change_between_two_samples_without_a_jump():
                        t=29.0)
     assert _events(out, "retune") and any(isinstance(o, ParamReport) and o.motion["C2"].value == 400.0 for o in out)
     assert e.state("v1")["estimate"] == before
-    assert e.state("v1")["sensors"]["p"]["params"]["sigma2"] == 1e4
+    assert e.state("v1")["sensors"]["p"]["params"][0]["sigma2"] == 1e4
 
 
 def test_params_are_reported_at_the_configured_interval():
@@ -171,14 +171,68 @@ def test_liveliness_before_the_first_sample_is_not_reported_twice():
     assert not _events(out, "sensor_joined") and _events(out, "structure")
 
 
-def test_an_absurd_time_jump_restarts_the_vehicle_instead_of_publishing_nonsense():
+def test_a_gap_beyond_max_gap_restarts_the_vehicle_instead_of_publishing_nonsense():
     e = Engine(EngineConfig(sensors={"p": SensorParams(kind="position", sigma2=100.0)}))
     for k in range(10):
         e.feed("v1", "p", SensorSample(float(k) - 5.0, "position", (1.0,)))
-    out = e.feed("v1", "p", SensorSample(1e30, "position", (1.0,)))
+    out = e.feed("v1", "p", SensorSample(3e6, "position", (1.0,)))
     (est,) = _estimates(out)
-    assert any("restarted" in ev.detail for ev in _events(out, "structure"))
+    assert any("restarted" in ev.detail and ev.code == "gap" for ev in _events(out, "structure"))
     assert est.mode == "initializing" and est.var_position[0] > 1e6  # the sample after the gap is not used
+
+
+@pytest.mark.parametrize("t", [1e308, -1e12, 1e30])
+def test_an_absurd_time_is_rejected_and_never_becomes_the_clock(t):
+    e = Engine(EngineConfig(sensors={"p": SensorParams(kind="position", sigma2=100.0)}))
+    for k in range(10):
+        e.feed("v1", "p", SensorSample(float(k), "position", (1.0,)))
+    (rejected,) = e.feed("v1", "q", SensorSample(t, "position", (1.0,)))
+    assert rejected.type == "input_rejected" and rejected.code == "time_implausible" and rejected.t == t
+    assert "q" not in e.vehicles["v1"].presence.tracks
+    (est,) = _estimates(e.feed("v1", "p", SensorSample(10.0, "position", (1.0,))))
+    assert est.t == 10.0 and est.seq == 11 and est.mode == "normal"
+
+
+def test_a_time_far_ahead_of_the_receive_clock_is_rejected_with_its_code():
+    """With receive times, a sample may run ahead of its vehicle's clock only by what the receive time
+    advanced plus limits.max_time_lead: one far ahead cannot hijack the clock."""
+    e = Engine(EngineConfig(sensors={"p": SensorParams(kind="position", sigma2=100.0)}))
+    for k in range(10):
+        e.feed("v1", "p", SensorSample(float(k), "position", (1.0,)), receive_t=1000.0 + k)
+    ahead = e.feed("v1", "q", SensorSample(9.0 + 301.0, "position", (1.0,)), receive_t=1009.5)
+    assert [o.code for o in ahead] == ["time_implausible"]
+    fine = e.feed("v1", "q", SensorSample(9.0 + 299.0, "position", (1.0,)), receive_t=1009.5)
+    assert _estimates(fine)
+    # a silence of a day on both clocks is no lead at all
+    later = e.feed("v1", "p", SensorSample(86400.0, "position", (1.0,)), receive_t=1009.5 + 86400.0)
+    assert _estimates(later)
+
+
+def test_no_vehicle_is_created_for_rejected_samples_and_limits_bound_what_is_kept():
+    e = Engine(EngineConfig(limits={"max_vehicles": 3, "max_sensors": 2, "max_axes": 4}))
+    for i in range(10_000):
+        e.feed(f"junk{i}", "p", SensorSample(float("nan"), "position", (1.0,)))
+    assert e.vehicles == {} and e.counters.by_code == {"bad_time": 10_000}
+    for i in range(5):
+        out = e.feed(f"v{i}", "p", SensorSample(1.0, "position", (1.0,)))
+    assert len(e.vehicles) == 3 and out[0].code == "vehicle_limit"
+    assert e.feed("v0", "q", SensorSample(2.0, "position", (1.0,)))
+    assert e.feed("v0", "r", SensorSample(2.0, "position", (1.0,)))[0].code == "sensor_limit"
+    assert e.feed("w", "p", SensorSample(1.0, "position", (1.0,) * 5))[0].code == "vehicle_limit"
+    e.release("v2")
+    assert e.feed("w", "p", SensorSample(1.0, "position", (1.0,) * 5))[0].code == "axis_limit"
+    assert set(e.counters.by_code) <= {"bad_time", "vehicle_limit", "sensor_limit", "axis_limit"}
+
+
+def test_commands_and_liveliness_for_unknown_vehicles_are_remembered_within_a_bound():
+    e = Engine(EngineConfig(limits={"pending": 10}))
+    for i in range(100):
+        e.command(f"v{i}", Command("sensor_off", "p", 0.0))
+    assert e.vehicles == {} and len(e._pending) == 10
+    e.command("v99", Command("sensor_off", "p", 0.0))
+    e.feed("v99", "q", SensorSample(1.0, "position", (1.0,)))
+    out = e.feed("v99", "p", SensorSample(1.0, "position", (1.0,)))
+    assert _estimates(out)[0].sensors == ("q",)  # p joined switched off, as announced
 
 
 def test_innovations_that_stay_beyond_the_gate_are_followed_not_ignored():
@@ -246,7 +300,7 @@ def test_a_late_sample_is_taken_in_its_time_order():
         if x.t in late_times:
             assert est.position == by_t[x.t].position  # its estimate is the in-order one, exactly
     assert late.state("v1")["estimate"]["t"] == stream[-1][1].t
-    f_in, f_late = in_order.vehicles["v1"].filter, late.vehicles["v1"].filter
+    f_in, f_late = in_order.vehicles["v1"].bank.filters[0], late.vehicles["v1"].bank.filters[0]
     np.testing.assert_array_equal(f_in.x, f_late.x)
     np.testing.assert_array_equal(f_in.P, f_late.P)
 

@@ -19,9 +19,9 @@ from adaptnav.io.mcap.recording import (
     recording_message_count,
     seconds_to_ns,
 )
+from adaptnav.types import Command, Estimate, SensorSample
 from adaptnav.wire.encode import encode_command, encode_estimate, encode_sample
 from adaptnav.wire.schema import json_schema
-from adaptnav.types import Command, Estimate, SensorSample
 
 GNSS, DVL, CMD, EST = ("adaptnav/v1/sensor/gnss", "adaptnav/v1/sensor/dvl", "adaptnav/v1/command",
                        "adaptnav/v1/estimate")

@@ -17,15 +17,14 @@ import pytest
 from contract import REPO, WIRE_CHECK, _messages, wire_contract_problems, write_raw
 from mcap.reader import make_reader
 
-from adaptnav.apps.cli import main as cli_main
-from adaptnav.engine import Engine
 from adaptnav.apps import replay as replay_module
-from adaptnav.io.mcap.recording import RecordingWriter, read_recording, seconds_to_ns
-from adaptnav.wire.encode import encode_command, encode_estimate, encode_event, encode_sample, encode_truth
+from adaptnav.apps.cli import main as cli_main
 from adaptnav.apps.progress import track
 from adaptnav.apps.replay import replay, replay_messages
-from adaptnav.wire.ingest import Ingest
+from adaptnav.io.mcap.recording import RecordingWriter, read_recording, seconds_to_ns
 from adaptnav.types import Command, Estimate, Event, SensorSample, Truth
+from adaptnav.wire.encode import encode_command, encode_estimate, encode_event, encode_sample, encode_truth
+from adaptnav.wire.ingest import Ingest
 
 # ---------------------------------------------------------------- recordings
 

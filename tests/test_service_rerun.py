@@ -14,7 +14,7 @@ from adaptnav.engine import Engine
 from adaptnav.io.mcap.recording import seconds_to_ns
 from adaptnav.io.rerun.blueprint import build_blueprint, save_blueprint
 from adaptnav.io.rerun.log import RerunLogger, band
-from adaptnav.types import Estimate, Event, ParamReport, SensorSample, Truth
+from adaptnav.types import Code, Estimate, Event, ParamReport, SensorSample, Truth
 
 T0 = 1_765_000_000.123456789  # an epoch time: float seconds carry it to about 0.2 µs only
 N_STEPS = 120
@@ -48,7 +48,7 @@ def _log_run(path: Path, batch_rows: int = 2048) -> dict[str, list]:
             run["estimates"] += [out for out in outputs if isinstance(out, Estimate)]
             run["events"] += [out for out in outputs if isinstance(out, Event)]
             run["params"] += [out for out in outputs if isinstance(out, ParamReport)]
-    rejected = engine.reject("v1", "gps", None, "not JSON")
+    rejected = engine.reject("v1", "gps", None, Code.NOT_JSON, "not JSON")
     logger.log_outputs(rejected)
     run["events"] += rejected
     logger.close()

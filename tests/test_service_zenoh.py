@@ -20,11 +20,9 @@ import pytest
 import zenoh
 from contract import wire_contract_problems
 
-from adaptnav.engine import Engine
-from adaptnav.io.zenoh.daemon import Daemon
-from adaptnav.io.mcap.recording import RecordingWriter, read_recording, seconds_to_ns
 from adaptnav.apps.replay import replay
-from adaptnav.io.zenoh.publisher import SimPublisher
+from adaptnav.engine import Engine
+from adaptnav.io.mcap.recording import RecordingWriter, read_recording, seconds_to_ns
 from adaptnav.io.zenoh.config import (
     check_loopback_endpoint,
     client_config,
@@ -32,6 +30,8 @@ from adaptnav.io.zenoh.config import (
     peer_config,
     router_config,
 )
+from adaptnav.io.zenoh.daemon import Daemon
+from adaptnav.io.zenoh.publisher import SimPublisher
 from adaptnav.types import Command, SensorSample, Truth
 
 REPO = Path(__file__).resolve().parents[1]
@@ -193,12 +193,13 @@ def test_malformed_payloads_are_rejected_and_the_stream_goes_on(
         for payload in bad_payloads:
             publisher.session.put("adaptnav/v1/sensor/gps", payload)
         publisher.session.put("adaptnav/v1/command", b'{"sensor": "gps"}')
+        publisher.session.put("adaptnav/v1/sensor/gps 2", b'{"t": 1e3, "kind": "position", "value": [1.0]}')
         publisher.publish(second)
         listener.wait_for(lambda: len(listener.messages("estimate")) == 80)
-    listener.wait_for(lambda: len(listener.events("input_rejected")) == len(bad_payloads) + 1)
+    listener.wait_for(lambda: len(listener.events("input_rejected")) == len(bad_payloads) + 2)
     rejected = listener.events("input_rejected")
     # Different key expressions are delivered on different Zenoh threads: no order between them.
-    assert sorted(e["sensor"] or "" for e in rejected) == [""] + ["gps"] * len(bad_payloads)
+    assert sorted(e["sensor"] or "" for e in rejected) == ["", ""] + ["gps"] * len(bad_payloads)
     details = [e["detail"] for e in rejected if e["sensor"] == "gps"]  # one key: in publication order
     assert details[:4] == [
         "not JSON",
@@ -207,7 +208,11 @@ def test_malformed_payloads_are_rejected_and_the_stream_goes_on(
         "unknown kind 'sonar'",
     ]
     assert "axes" in details[4] and "not after" in details[5]
-    assert [e["detail"] for e in rejected if e["sensor"] is None] == ["missing field 'type'"]
+    assert sorted(e["detail"] for e in rejected if e["sensor"] is None) == [
+        "command: missing field 'type'", "sensor name 'gps 2' does not match [A-Za-z0-9_-]{1,64}"]
+    assert sorted(e["code"] for e in rejected) == sorted(
+        ["not_json", "bad_time", "missing_field", "unknown_kind", "axis_count", "not_increasing",
+         "missing_field", "bad_name"])
     assert all(math.isfinite(e["t"]) for e in rejected)
     assert [e["t"] for e in listener.messages("estimate")] == [m.t for m in good if m.topic_kind == "sensor"]
     assert daemon.stats.errors == 0

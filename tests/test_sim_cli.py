@@ -5,11 +5,11 @@ from argparse import Namespace
 from collections import Counter
 
 from adaptnav.apps.cli import main
+from adaptnav.apps.simulate import run_simulate
 from adaptnav.io.mcap.recording import read_recording, recording_axes, seconds_to_ns
+from adaptnav.sim import builtin_scenarios, load_scenario, simulate
 from adaptnav.wire.parse import parse_command, parse_sample
 from adaptnav.wire.schema import decode_truth
-from adaptnav.sim import builtin_scenarios, load_scenario, simulate
-from adaptnav.apps.simulate import run_simulate
 
 
 def _args(**kw):

@@ -202,7 +202,7 @@ class Daemon:
     def _handle_input(self, item: _Input) -> None:
         self.stats.inputs += 1
         published = self.ingest.receive(item.key, item.data, item.receive_ns)
-        if self.rerun is not None and published and isinstance(published[0].output, Estimate):
+        if self.rerun is not None and any(isinstance(p.output, Estimate) for p in published):
             parts = parse_topic(item.key)
             sample = parse_sample(item.data)
             if parts is not None and parts.sensor is not None and isinstance(sample, SensorSample):
