@@ -51,9 +51,11 @@ class Limits(BaseModel):
     max_sensors: int = Field(default=32, ge=1)
     """Sensors per vehicle."""
     max_axes: int = Field(default=64, ge=1)
-    max_time_lead: float = Field(default=300.0, gt=0.0, allow_inf_nan=False)
-    """How far (s) a sample's time may run ahead of its vehicle's newest sample, beyond the receive
-    time that passed in between: a time further ahead is implausible and never becomes the clock."""
+    max_time_lead: float = Field(default=3600.0, gt=0.0, allow_inf_nan=False)
+    """How far (s) a sample's time may jump ahead of its vehicle's newest sample, beyond the receive
+    time that passed in between: a time further ahead is implausible and never becomes the clock, unless
+    :attr:`consistent_jumps` samples in a row agree on the new time (the vehicle's clock really jumped)."""
+    consistent_jumps: int = Field(default=3, ge=1)
     max_abs_time: float = Field(default=1e11, gt=0.0, allow_inf_nan=False)
     """No sample time is larger in magnitude (about 3,000 years)."""
     pending: int = Field(default=1024, ge=0)

@@ -44,6 +44,8 @@ class Engine:
         self.counters = Counters()
         self._clock: dict[str, tuple[float, float | None]] = {}
         """Per vehicle: its newest sample time and the receive time of that sample."""
+        self._jumps: dict[str, tuple[int, float]] = {}
+        """Per vehicle: samples in a row too far ahead of its clock, and the time of the last one."""
         self._pending: OrderedDict[tuple[str, str], tuple[bool | None, bool | None]] = OrderedDict()
         """(vehicle, sensor) -> (commanded on, alive) announced before the vehicle's first sample."""
 
@@ -51,10 +53,11 @@ class Engine:
     def feed(self, vehicle: str, sensor: str, sample: SensorSample, receive_t: float | None = None) -> list[Output]:
         """Process one sample; exactly one Estimate (t == sample.t) comes back if it is accepted.
 
-        ``receive_t`` (s, any time base) is when the sample arrived: with it, a sample whose time runs
+        ``receive_t`` (s, any time base) is when the sample arrived: with it, a sample whose time jumps
         ahead of its vehicle's clock by more than the receive time that passed (plus
         ``limits.max_time_lead``) is implausible and rejected, so no single sample can set a vehicle's
-        clock far ahead. The ingest always passes it.
+        clock far ahead; a few in a row that agree on the new time are a real jump of the clock. The
+        ingest always passes it.
         """
         v = self.vehicles.get(vehicle)
         rejection = _check_sample(sample) or self._check_against(vehicle, v, sensor, sample, receive_t)
@@ -66,6 +69,7 @@ class Engine:
         clock = self._clock.get(vehicle)
         if clock is None or sample.t >= clock[0]:
             self._clock[vehicle] = (sample.t, receive_t)
+        self._jumps.pop(vehicle, None)
         self.counters.accepted += 1  # one estimate per accepted sample
         return v.take(sensor, sample)
 
@@ -96,10 +100,19 @@ class Engine:
         clock, clock_receive = self._clock.get(name, (None, None))
         if clock is not None and receive_t is not None and clock_receive is not None:
             lead = sample.t - clock - max(receive_t - clock_receive, 0.0)
-            if lead > limits.max_time_lead:
+            if lead > limits.max_time_lead and not self._clock_jumped(name, sample.t):
                 return Code.TIME_IMPLAUSIBLE, (f"t={sample.t!r} is {lead:.3g} s ahead of the vehicle's clock "
                                                f"(limit {limits.max_time_lead:g} s)")
         return None
+
+    def _clock_jumped(self, vehicle: str, t: float) -> bool:
+        """Whether a sample far ahead of its vehicle's clock is the ``consistent_jumps``-th in a row that
+        agrees on a new time base (each within ``max_time_lead`` after the one before)."""
+        limits = self.config.limits
+        count, last = self._jumps.get(vehicle, (0, math.nan))
+        count = count + 1 if 0.0 < t - last <= limits.max_time_lead else 1
+        self._jumps[vehicle] = (count, t)
+        return count >= limits.consistent_jumps
 
     def _create(self, name: str, n_axes: int) -> Vehicle:
         """A new vehicle, with what was announced for its sensors before its first sample."""
@@ -208,6 +221,7 @@ class Engine:
     def release(self, vehicle: str) -> bool:
         """Forget a vehicle (idle for long); it starts afresh with its next sample."""
         self._clock.pop(vehicle, None)
+        self._jumps.pop(vehicle, None)
         return self.vehicles.pop(vehicle, None) is not None
 
     # -- introspection and persistence ---------------------------------------------------------------
@@ -222,6 +236,7 @@ class Engine:
             "version": ENGINE_SNAPSHOT_VERSION,
             "vehicles": {name: v.snapshot() for name, v in self.vehicles.items()},
             "clock": {name: list(c) for name, c in self._clock.items()},
+            "jumps": {name: list(j) for name, j in self._jumps.items()},
             "pending": [[v, s, on, alive] for (v, s), (on, alive) in self._pending.items()],
             "counters": {"accepted": self.counters.accepted, "rejected": self.counters.rejected,
                          "by_code": {str(k): n for k, n in self.counters.by_code.items()}},
@@ -239,6 +254,7 @@ class Engine:
             vehicles[name] = v
         self.vehicles = vehicles
         self._clock = {name: (c[0], c[1]) for name, c in snap["clock"].items()}
+        self._jumps = {name: (int(j[0]), float(j[1])) for name, j in snap["jumps"].items()}
         self._pending = OrderedDict(((v, s), (on, alive)) for v, s, on, alive in snap["pending"])
         c = snap["counters"]
         self.counters = Counters(c["accepted"], c["rejected"], {Code(k): n for k, n in c["by_code"].items()})

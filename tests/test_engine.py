@@ -199,13 +199,22 @@ def test_a_time_far_ahead_of_the_receive_clock_is_rejected_with_its_code():
     e = Engine(EngineConfig(sensors={"p": SensorParams(kind="position", sigma2=100.0)}))
     for k in range(10):
         e.feed("v1", "p", SensorSample(float(k), "position", (1.0,)), receive_t=1000.0 + k)
-    ahead = e.feed("v1", "q", SensorSample(9.0 + 301.0, "position", (1.0,)), receive_t=1009.5)
+    ahead = e.feed("v1", "q", SensorSample(9.0 + 3601.0, "position", (1.0,)), receive_t=1009.5)
     assert [o.code for o in ahead] == ["time_implausible"]
-    fine = e.feed("v1", "q", SensorSample(9.0 + 299.0, "position", (1.0,)), receive_t=1009.5)
+    fine = e.feed("v1", "q", SensorSample(9.0 + 3599.0, "position", (1.0,)), receive_t=1009.5)
     assert _estimates(fine)
-    # a silence of a day on both clocks is no lead at all
-    later = e.feed("v1", "p", SensorSample(86400.0, "position", (1.0,)), receive_t=1009.5 + 86400.0)
+    # a silence of ten days on both clocks is no lead at all
+    later = e.feed("v1", "p", SensorSample(864000.0, "position", (1.0,)), receive_t=1009.5 + 864000.0)
     assert _estimates(later)
+
+
+def test_a_real_jump_of_the_clock_is_taken_once_samples_agree_on_it():
+    e = Engine(EngineConfig(sensors={"p": SensorParams(kind="position", sigma2=100.0)}))
+    for k in range(10):
+        e.feed("v1", "p", SensorSample(float(k), "position", (1.0,)), receive_t=float(k))
+    outs = [e.feed("v1", "p", SensorSample(3e6 + k, "position", (1.0,)), receive_t=10.0 + k) for k in range(3)]
+    assert [o[0].code for o in outs[:2]] == ["time_implausible"] * 2
+    assert _estimates(outs[2]) and any(ev.code == "gap" for ev in _events(outs[2], "structure"))
 
 
 def test_no_vehicle_is_created_for_rejected_samples_and_limits_bound_what_is_kept():
