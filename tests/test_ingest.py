@@ -1,0 +1,58 @@
+"""The one ingest: routing, bounded state whatever the input, engines per prefix, idle vehicles."""
+
+import json
+
+from adaptnav.config import EngineConfig
+from adaptnav.wire.ingest import MAX_PREFIXES, MAX_ROUTES, Ingest
+
+SAMPLE = b'{"t":%d,"kind":"position","value":[1.5]}'
+
+
+def _codes(published):
+    return [json.loads(p.payload).get("code") for p in published if p.key.endswith("/event")]
+
+
+def test_ten_thousand_junk_vehicle_names_leave_nothing_behind():
+    ingest = Ingest()
+    for i in range(10_000):
+        out = ingest.receive(f"adaptnav/junk{i}/sensor/gps", b'{"t":"x","kind":"position","value":[1]}', i)
+        assert _codes(out) == ["bad_time"]
+        ingest.receive(f"adaptnav/bad name {i}/sensor/gps", SAMPLE % i, i)
+    engine = ingest.engine("adaptnav")
+    assert engine.vehicles == {} and len(ingest._routes) <= MAX_ROUTES and ingest._last_seen == {}
+    assert engine.counters.by_code == {"bad_time": 10_000, "bad_name": 10_000}
+
+
+def test_a_badly_named_vehicle_gets_its_rejections_on_its_own_event_key():
+    (event,) = Ingest().receive("adaptnav/v 1/sensor/gps", SAMPLE % 1, 0)
+    assert event.key == "adaptnav/v 1/event" and json.loads(event.payload)["code"] == "bad_name"
+
+
+def test_each_prefix_has_an_engine_of_its_own_and_prefixes_are_bounded():
+    ingest = Ingest()
+    a = ingest.receive("fleet-a/v1/sensor/gps", SAMPLE % 1, 0)
+    b = ingest.receive("fleet-b/v1/sensor/gps", SAMPLE % 1, 0)
+    assert [p.key for p in a if p.key.endswith("estimate")] == ["fleet-a/v1/estimate"]
+    assert [p.key for p in b if p.key.endswith("estimate")] == ["fleet-b/v1/estimate"]
+    assert ingest.engine("fleet-a") is not ingest.engine("fleet-b")
+    for i in range(2 * MAX_PREFIXES):
+        ingest.receive(f"p{i}/v1/sensor/gps", SAMPLE % 1, 0)
+    assert len(ingest.engines) == MAX_PREFIXES
+
+
+def test_a_fixed_prefix_ignores_every_other_and_keys_that_are_not_inputs():
+    ingest = Ingest(prefix="adaptnav")
+    for key in ("other/v1/sensor/gps", "adaptnav/v1/truth", "adaptnav/v1/estimate", "adaptnav/v1/sensor",
+                "adaptnav/**", "x"):
+        assert ingest.receive(key, SAMPLE % 1, 0) == []
+    assert ingest.stats.ignored == 6 and ingest.stats.messages == 6
+
+
+def test_idle_vehicles_are_released_by_receive_time():
+    ingest = Ingest(EngineConfig(), idle_release_s=60.0)
+    ingest.receive("adaptnav/v1/sensor/gps", SAMPLE % 1, 0)
+    ingest.receive("adaptnav/v2/sensor/gps", SAMPLE % 1, 50 * 10**9)
+    assert ingest.release_idle(70 * 10**9) == [("adaptnav", "v1")]
+    assert set(ingest.engine().vehicles) == {"v2"}
+    out = ingest.receive("adaptnav/v1/sensor/gps", SAMPLE % 2, 71 * 10**9)  # it starts afresh
+    assert any(json.loads(p.payload).get("code") == "first_sample" for p in out)
