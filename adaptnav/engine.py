@@ -19,6 +19,7 @@ from collections import OrderedDict
 
 from adaptnav.config import EngineConfig
 from adaptnav.models.params import MotionParams, SensorParams
+from adaptnav.persistence import restore_vehicle, snapshot_vehicle
 from adaptnav.types import (
     SENSOR_KINDS,
     Code,
@@ -234,7 +235,7 @@ class Engine:
         """Plain data of every vehicle and the counters; :meth:`restore` resumes from it exactly."""
         return {
             "version": ENGINE_SNAPSHOT_VERSION,
-            "vehicles": {name: v.snapshot() for name, v in self.vehicles.items()},
+            "vehicles": {name: snapshot_vehicle(v) for name, v in self.vehicles.items()},
             "clock": {name: list(c) for name, c in self._clock.items()},
             "jumps": {name: list(j) for name, j in self._jumps.items()},
             "pending": [[v, s, on, alive] for (v, s), (on, alive) in self._pending.items()],
@@ -250,7 +251,7 @@ class Engine:
         vehicles = {}
         for name, vsnap in snap["vehicles"].items():
             v = Vehicle(name, self.config, int(vsnap["axes"]))
-            v.restore(vsnap)
+            restore_vehicle(v, vsnap)
             vehicles[name] = v
         self.vehicles = vehicles
         self._clock = {name: (c[0], c[1]) for name, c in snap["clock"].items()}

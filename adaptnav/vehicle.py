@@ -25,7 +25,6 @@ from adaptnav.filters.history import Entry, ReorderHistory
 from adaptnav.filters.kalman import UpdateResult
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.models.state import MOTION, ParamState
-from adaptnav.persistence import restore_vehicle, snapshot_vehicle
 from adaptnav.structure import POLICIES, Decision, StructurePolicy
 from adaptnav.structure.mode import steady_mode
 from adaptnav.structure.presence import Presence, SensorTrack
@@ -373,9 +372,3 @@ class Vehicle:
             "mode": self.mode(),
         }
 
-    def snapshot(self) -> dict:
-        """Plain data of everything the vehicle knows; :meth:`restore` on a new vehicle resumes exactly."""
-        return snapshot_vehicle(self)
-
-    def restore(self, snap: dict) -> None:
-        restore_vehicle(self, snap)
