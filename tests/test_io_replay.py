@@ -19,7 +19,6 @@ from mcap.reader import make_reader
 
 from adaptnav.apps import replay as replay_module
 from adaptnav.apps.cli import main as cli_main
-from adaptnav.apps.progress import track
 from adaptnav.apps.replay import replay, replay_messages
 from adaptnav.io.mcap.recording import RecordingWriter, read_recording, seconds_to_ns
 from adaptnav.types import Command, Estimate, Event, SensorSample, Truth
@@ -440,13 +439,12 @@ def test_the_console_command_reports_in_one_line(tmp_path):
     assert result.stderr == f"adaptnav replay: {inp}: not an MCAP file\n"
 
 
-def test_progress_is_drawn_on_the_given_stream_without_touching_the_items():
+def test_a_progress_bar_is_drawn_on_the_given_stream_and_changes_nothing(clean_run, tmp_path):
+    inp, out = clean_run
     stream = io.StringIO()
-    items = list(range(5000))
-    assert list(track(iter(items), 5000, stream, interval_s=0.0)) == items
-    text = stream.getvalue()
-    assert text.count("\r") == 5 and text.endswith("\rreplay: 100% (5000/5000 messages)\n")
-    assert "\rreplay:  20% (1024/5000 messages)" in text
-    unknown = io.StringIO()
-    list(track(range(3), None, unknown))
-    assert unknown.getvalue() == "\rreplay: (3 messages)\n"
+    (tmp_path / "engine.toml").write_text(CONFIG)
+    from adaptnav.config import EngineConfig
+
+    replay(inp, tmp_path / "drawn.mcap", EngineConfig.from_toml(tmp_path / "engine.toml"), progress=stream)
+    assert (tmp_path / "drawn.mcap").read_bytes() == out.read_bytes()
+    assert "replay: 100%" in stream.getvalue() and f"{len(list(read_recording(inp)))/1000:.2f}k/" in stream.getvalue()

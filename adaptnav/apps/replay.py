@@ -22,8 +22,10 @@ import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TextIO
 
-from adaptnav.apps.progress import track
+from tqdm import tqdm
+
 from adaptnav.config import EngineConfig
 from adaptnav.io.mcap.recording import (
     RecordedMessage,
@@ -67,14 +69,17 @@ def _batches(messages: Iterable[RecordedMessage]) -> Iterator[list[RecordedMessa
         yield batch
 
 
-def replay_messages(messages: Iterable[RecordedMessage], ingest: Ingest) -> Iterator[tuple[str, int, bytes]]:
+def replay_messages(messages: Iterable[RecordedMessage], ingest: Ingest,
+                    progress: tqdm | None = None) -> Iterator[tuple[str, int, bytes]]:
     """Feed recorded messages through ``ingest``; yield ``(topic, log_time_ns, payload)`` of every output.
 
     Outputs keep the engine's order and take the ``log_time`` of the input that caused them; the
     receive time the engine sees is the ``log_time`` too. If reading raises, the outputs of the
-    messages read before come first.
+    messages read before come first. ``progress`` (a tqdm bar) is advanced batch by batch.
     """
     for batch in _batches(messages):
+        if progress is not None:
+            progress.update(len(batch))
         results = ingest.receive_many([(m.topic, m.data, m.log_time_ns) for m in batch])
         for m, published in zip(batch, results, strict=True):
             log_time = m.log_time_ns
@@ -83,18 +88,18 @@ def replay_messages(messages: Iterable[RecordedMessage], ingest: Ingest) -> Iter
 
 
 def replay(input_path: str | os.PathLike[str], output_path: str | os.PathLike[str],
-           config: EngineConfig | None = None, progress: bool = False) -> ReplayStats:
+           config: EngineConfig | None = None, progress: TextIO | None = None) -> ReplayStats:
     """Replay ``input_path`` into ``output_path`` (written completely or not at all).
 
     Raises :class:`RecordingError` if the input cannot be read at all. If it is cut short after
     some messages, the output holds everything up to there and ``input_error`` says why.
     The output's axis names are the input's, overridden by those the configuration declares.
-    ``progress`` draws a progress line on stderr.
+    ``progress``: a stream (a terminal) to draw a progress bar on.
     """
     started = time.perf_counter()
     messages: Iterable[RecordedMessage] = read_recording(input_path)
-    if progress:
-        messages = track(messages, recording_message_count(input_path), sys.stderr)
+    bar = None if progress is None else tqdm(total=recording_message_count(input_path), file=progress,
+                                             unit="msg", unit_scale=True, desc="replay", mininterval=0.25)
     ingest = Ingest(config)
     axes = recording_axes(input_path) | {
         vehicle: list(v.axes) for vehicle, v in ingest.config.vehicles.items() if v.axes}
@@ -105,7 +110,7 @@ def replay(input_path: str | os.PathLike[str], output_path: str | os.PathLike[st
         with RecordingWriter(partial, axes=axes) as writer:
             try:
                 write = writer.write
-                for out_topic, log_time, payload in replay_messages(messages, ingest):
+                for out_topic, log_time, payload in replay_messages(messages, ingest, bar):
                     write(out_topic, payload, log_time, log_time)
             except RecordingError as e:
                 if ingest.stats.messages == 0:
@@ -115,6 +120,9 @@ def replay(input_path: str | os.PathLike[str], output_path: str | os.PathLike[st
     except BaseException:
         partial.unlink(missing_ok=True)
         raise
+    finally:
+        if bar is not None:
+            bar.close()
     return ReplayStats(**vars(ingest.stats), wall_s=time.perf_counter() - started, input_error=input_error)
 
 
@@ -134,7 +142,7 @@ def run_replay(args: argparse.Namespace) -> int:
         return 1
     try:
         stats = replay(args.input, args.output, config,
-                       progress=not args.no_progress and sys.stderr.isatty())
+                       progress=sys.stderr if not args.no_progress and sys.stderr.isatty() else None)
     except RecordingError as e:
         print(f"adaptnav replay: {e}", file=sys.stderr)
         return 1
