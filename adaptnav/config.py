@@ -91,6 +91,9 @@ class EngineConfig(BaseModel):
     processed (out of order across sensors) is then taken in its time order: the filter goes back,
     takes it, and takes the later samples again (their estimates were published already). A sample
     older than what is kept is taken at the current time, with an alarm. 0 turns this off."""
+    innovations: bool = False
+    """Estimates carry the optional fields ``innovation`` (the sample's innovation per axis in units of
+    its predicted standard deviation), ``innovation_sensor`` and ``innovation_used`` (for dashboards)."""
     max_gap: float = Field(default=1e6, gt=0.0)
     """A vehicle silent for longer than this (s) restarts from its priors: nothing it knew still holds,
     and one prediction over an absurd gap would only lose precision."""

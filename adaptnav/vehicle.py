@@ -269,7 +269,21 @@ class Vehicle:
                 bank.restart_integrator(sensor)
         track.accept(t)
         entry.result = (results, used)
-        return self.estimate(t), events
+        return self.estimate(t, self._innovation_fields(sensor, results, used)), events
+
+    def _innovation_fields(self, sensor: str, results: tuple[UpdateResult, ...], used: bool) -> dict | None:
+        """With ``config.innovations``: the optional Estimate fields of the sample just taken, its
+        innovation per axis in units of its predicted standard deviation, its sensor and whether it
+        was used (none for a sample that was not compared, or observed a direction for the first time)."""
+        if not self.config.innovations or not results or any(r.diffuse or r.variance <= 0.0 for r in results):
+            return None
+        assert self.bank is not None
+        normalized = [0.0] * self.n_axes
+        for group, r in zip(self.bank.groups, results, strict=True):
+            scale = r.variance**-0.5
+            for k, a in enumerate(group):
+                normalized[a] = float(r.innovation[k]) * scale
+        return {"innovation": normalized, "innovation_sensor": sensor, "innovation_used": used}
 
     def _reorder(self, sensor: str, sample: SensorSample) -> list[Output]:
         """A sample older than the newest one processed, within the reorder window: go back to just
@@ -334,14 +348,18 @@ class Vehicle:
         return outputs
 
     # -- outputs -----------------------------------------------------------------------------------
-    def estimate(self, t: float) -> Estimate:
+    def estimate(self, t: float, fields: dict | None = None) -> Estimate:
+        """The estimate now, with the accuracy indicator's variances and optional fields (and ``fields``)."""
         assert self.bank is not None
         pos, vel, var_pos, var_vel = self.bank.estimate()
         mode = self.mode()
         indication = self.indicator.indicate(self.bank, self.params, mode, Indication(var_pos, var_vel))
+        extras = indication.extras
+        if fields:
+            extras = {**extras, **fields} if extras else fields
         self.seq += 1
         est = Estimate(self.name, t, self.seq, pos, vel, indication.var_position, indication.var_velocity,
-                       self.presence.in_use, mode, indication.extras)
+                       self.presence.in_use, mode, extras)
         self.last_estimate = est
         return est
 

@@ -328,3 +328,26 @@ def test_a_sample_older_than_the_reorder_window_is_taken_now_with_an_alarm():
         assert len(_estimates(out)) == 1 and _estimates(out)[0].t == x.t
         alarms += [a for a in _events(out, "alarm") if "older than the newest" in a.detail]
     assert len(alarms) == 1
+
+
+def test_estimates_can_carry_the_normalised_innovation_of_their_sample():
+    """With innovations on, the field is (z - h x_pred) / sqrt(S): for the filter that knows the true
+    model its square averages 1 (the NIS of a consistent filter; innovations are white, so every
+    sample counts), and off it is absent."""
+    from adaptnav.sim import load_scenario, simulate
+
+    sim = simulate(load_scenario("aircraft_pos_vel"), seed=4)
+    config = sim.engine_config().model_copy(update={"innovations": True})
+    e, plain = Engine(config), Engine(sim.engine_config())
+    squares = []
+    for m in sim.messages():
+        if m.topic_kind != "sensor":
+            continue
+        (est,) = _estimates(e.feed(m.vehicle, m.sensor, m.payload))
+        assert _estimates(plain.feed(m.vehicle, m.sensor, m.payload))[0].extras is None
+        if est.extras is not None and m.t > 60.0:
+            assert est.extras["innovation_sensor"] == m.sensor and est.extras["innovation_used"]
+            squares += [x * x for x in est.extras["innovation"]]
+    # chi-square(1) samples, mean 1 +- 3 sqrt(2 / n): fails a variance 20 % off with these n
+    assert len(squares) > 6000
+    assert abs(np.mean(squares) - 1.0) < 3 * np.sqrt(2 / len(squares))
