@@ -18,7 +18,6 @@ from adaptnav.filters.history import Entry
 from adaptnav.filters.kalman import FilterMark, UpdateResult
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.models.state import ParamState
-from adaptnav.structure.mode import steady_mode
 from adaptnav.structure.presence import Presence
 from adaptnav.tuning.seam import ParamProposal
 from adaptnav.types import Estimate, SensorSample
@@ -207,7 +206,6 @@ def restore_vehicle(v: Vehicle, snap: dict) -> None:
     v.last_estimate = _estimate_from_data(v.name, snap["last_estimate"])
     v._next_params_t = snap["next_params_t"]
     v._proposal = _proposal_from_data(snap["proposal"])
-    v._steady = steady_mode(v.presence.kinds_in_use())
     v.policy.restore(snap["policy"])
     v.tuner.restore(snap["tuner"])
     v.indicator.restore(snap["indicator"])

@@ -54,7 +54,6 @@ class Vehicle:
         self.seq = 0
         self.last_estimate: Estimate | None = None
         self._next_params_t: float | None = None
-        self._steady = Mode.MEMORY
         self._proposal: ParamProposal | None = None
         """A proposal made while samples were finalised by a change of the model, applied next."""
         self._isolating: tuple[str, float] | None = None
@@ -76,7 +75,6 @@ class Vehicle:
     def structure_changed(self) -> None:
         """Call after a sensor joins, is switched, or its liveliness changes."""
         self.presence.update()
-        self._steady = steady_mode(self.presence.kinds_in_use())
 
     def join(self, sensor: str, kind: str, t: float) -> list[Output]:
         """A sensor seen for the first time: add its error blocks to the model (its configured kind
@@ -146,10 +144,13 @@ class Vehicle:
         return outputs
 
     def mode(self) -> Mode:
-        """``initializing`` while a coordinate in use is still diffuse, else the structure's mode."""
+        """``initializing`` while a coordinate in use is still diffuse; else the structure policy's
+        override, if it has one (e.g. ``degraded`` during an unresolved conflict), or the mode of the
+        sensors in use."""
         if self.presence.in_use and self.bank is not None and self.bank.position_diffuse():
             return Mode.INITIALIZING
-        return self._steady
+        override = getattr(self.policy, "mode_override", None)
+        return override if override is not None else steady_mode(self.presence.kinds_in_use())
 
     # -- data --------------------------------------------------------------------------------------
     def take(self, sensor: str, sample: SensorSample) -> list[Output]:
