@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 
-BENCHMARKS = ("efficiency", "throughput", "tuning", "structure", "accuracy", "service")
+BENCHMARKS = ("efficiency", "throughput", "peers", "tuning", "structure", "accuracy", "service")
 DEFAULT = ("efficiency", "throughput")
 
 
