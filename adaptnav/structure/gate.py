@@ -34,6 +34,7 @@ class GatePolicy:
     beyond it; ``gate=None`` uses every sample."""
 
     lookback = 0.0
+    mode_override = None
 
     def __init__(self, vehicle: str, gate: float | None) -> None:
         self.vehicle = vehicle

@@ -9,7 +9,10 @@ its samples from then on are taken out of the estimate too) or *restore* it (its
 again, this one included). The policy may keep state per sensor; the vehicle saves it
 (:meth:`~StructurePolicy.mark`) before each sample and puts it back (:meth:`~StructurePolicy.rewind`)
 when it goes back in time to take a late sample, so the policy sees re-taken samples as if for the
-first time. It changes nothing else.
+first time. A policy may also mark sensors of the :class:`Presence` it is handed as silent (a
+timeout) or switch them by a schedule known in advance, and may name the mode the vehicle publishes
+(:attr:`StructurePolicy.mode_override`, e.g. ``degraded`` during an unresolved conflict). It changes
+nothing else.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from typing import Any, NamedTuple, Protocol
 
 from adaptnav.filters.kalman import Innovation
 from adaptnav.structure.presence import Presence
-from adaptnav.types import Event, SensorSample
+from adaptnav.types import Event, Mode, SensorSample
 
 
 class Decision(StrEnum):
@@ -49,6 +52,11 @@ class StructurePolicy(Protocol):
     reach: the vehicle keeps its states for that long."""
 
     lookback: float
+
+    @property
+    def mode_override(self) -> Mode | None:
+        """The mode the vehicle must publish instead of the one its sensors in use give (None: theirs)."""
+        ...
 
     def judge(self, sensor: str, sample: SensorSample, innovations: Sequence[Innovation],
               presence: Presence) -> Verdict:

@@ -1,8 +1,10 @@
 """Which sensors a vehicle has, which of them the current structure uses, and their sample timing.
 
 A sensor is *in use* when it has joined (sent a sample), is not switched off by command (the book's
-variant 2 of structure change, section 12.5), its liveliness token, if it ever had one, is up, and
-the structure policy has not isolated it.
+variant 2 of structure change, section 12.5), its liveliness token, if it ever had one, is up, the
+structure policy has not isolated it, and it is not *silent*: a sensor that has sent nothing for
+several of its typical intervals (:meth:`SensorTrack.overdue`) is not counted in use until its next
+sample, which is used at once (a late sensor is not a failed one).
 Commands and liveliness seen before a sensor's first sample are remembered for when it joins.
 """
 
@@ -30,6 +32,8 @@ class SensorTrack:
     unusable_reported: bool = False
     isolated: bool = False
     """Left out of the structure by the structure policy (a fault)."""
+    silent: bool = False
+    """Nothing received for longer than its timeout (see :meth:`overdue`)."""
 
     @property
     def present(self) -> bool:
@@ -38,7 +42,15 @@ class SensorTrack:
 
     @property
     def in_use(self) -> bool:
-        return self.present and not self.isolated
+        return self.present and not self.isolated and not self.silent
+
+    def overdue(self, t: float, intervals: float) -> float | None:
+        """How long (s) the sensor has been silent at ``t`` if that is more than ``intervals`` of its
+        typical sample intervals (None otherwise, or while its interval is not known yet)."""
+        if self.last_t is None or self.typical_interval is None:
+            return None
+        quiet = t - self.last_t
+        return quiet if quiet > intervals * self.typical_interval else None
 
     def interval(self, t: float) -> float | None:
         """The averaging interval of a sample at ``t``; None when it is unknown (the first sample
@@ -80,7 +92,7 @@ class SensorTrack:
         return {"name": self.name, "kind": self.kind, "period": self.period, "last_t": self.last_t,
                 "typical_interval": self.typical_interval, "commanded_on": self.commanded_on,
                 "alive": self.alive, "samples": self.samples, "unusable_reported": self.unusable_reported,
-                "isolated": self.isolated}
+                "isolated": self.isolated, "silent": self.silent}
 
     @classmethod
     def from_snapshot(cls, snap: dict) -> SensorTrack:
