@@ -58,6 +58,10 @@ class Limits(BaseModel):
     consistent_jumps: int = Field(default=3, ge=1)
     max_abs_time: float = Field(default=1e11, gt=0.0, allow_inf_nan=False)
     """No sample time is larger in magnitude (about 3,000 years)."""
+    max_abs_value: dict[str, float] = Field(
+        default_factory=lambda: {"position": 1e10, "velocity": 1e6, "acceleration": 1e5})
+    """No measured value of a kind is larger in magnitude (in the stream's units: generous for metres,
+    millimetres or g alike); beyond, the numbers would overflow the filter's squares."""
     pending: int = Field(default=1024, ge=0)
     """Commands and liveliness changes remembered for sensors of vehicles not seen yet."""
 

@@ -81,6 +81,9 @@ class Engine:
         n = len(sample.value)
         if abs(sample.t) > limits.max_abs_time:
             return Code.TIME_IMPLAUSIBLE, f"t={sample.t!r} beyond {limits.max_abs_time:g} s"
+        bound = limits.max_abs_value.get(sample.kind, math.inf)
+        if max(map(abs, sample.value)) > bound:
+            return Code.VALUE_IMPLAUSIBLE, f"a {sample.kind} value beyond {bound:g} in magnitude"
         if v is None:
             if len(self.vehicles) >= limits.max_vehicles:
                 return Code.VEHICLE_LIMIT, f"already {len(self.vehicles)} vehicles, the limit"

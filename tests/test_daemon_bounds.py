@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import socket
+import time
 
 from adaptnav.engine import Engine
 from adaptnav.io.zenoh.config import client_config, open_session
@@ -26,7 +27,10 @@ def test_ten_thousand_junk_vehicles_leave_no_vehicle_and_no_publisher_behind():
         for i in range(10_000):
             session.put(f"adaptnav/junk{i}/sensor/gps", b'{"t":true,"kind":"position","value":[1]}')
         session.put("adaptnav/real/sensor/gps", b'{"t":1.0,"kind":"position","value":[5.0]}')
-        list(session.get("adaptnav/*/state", timeout=10.0))
+        deadline = time.monotonic() + 30.0  # Zenoh orders puts per key only: wait for the last ones
+        while time.monotonic() < deadline and (
+                "real" not in daemon.engine.vehicles or daemon.engine.counters.by_code.get("bad_time", 0) < 10_000):
+            time.sleep(0.05)
         assert set(daemon.engine.vehicles) == {"real"}
         assert set(daemon._publishers) <= {"adaptnav/real/estimate", "adaptnav/real/params", "adaptnav/real/event"}
         assert daemon.engine.counters.by_code == {"bad_time": 10_000} and daemon.stats.errors == 0

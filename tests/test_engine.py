@@ -351,3 +351,14 @@ def test_estimates_can_carry_the_normalised_innovation_of_their_sample():
     # chi-square(1) samples, mean 1 +- 3 sqrt(2 / n): fails a variance 20 % off with these n
     assert len(squares) > 6000
     assert abs(np.mean(squares) - 1.0) < 3 * np.sqrt(2 / len(squares))
+
+
+def test_absurd_magnitudes_are_rejected_and_the_filter_stays_finite():
+    e = Engine()
+    e.feed("v1", "p", SensorSample(1.0, "position", (1.0,)))
+    for t, x in ((2.0, 1e300), (3.0, -1e308), (4.0, 2e10)):
+        (rejected,) = e.feed("v1", "p", SensorSample(t, "position", (x,)))
+        assert rejected.code == "value_implausible"
+    (est,) = _estimates(e.feed("v1", "p", SensorSample(5.0, "position", (9e9,))))
+    assert all(math.isfinite(x) for x in (*est.position, *est.var_position, *est.velocity, *est.var_velocity))
+    assert e.feed("v1", "v", SensorSample(5.0, "velocity", (2e6,)))[0].code == "value_implausible"

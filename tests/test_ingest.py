@@ -56,3 +56,23 @@ def test_idle_vehicles_are_released_by_receive_time():
     assert set(ingest.engine().vehicles) == {"v2"}
     out = ingest.receive("adaptnav/v1/sensor/gps", SAMPLE % 2, 71 * 10**9)  # it starts afresh
     assert any(json.loads(p.payload).get("code") == "first_sample" for p in out)
+
+
+def test_lost_samples_are_an_alarm_with_their_count():
+    ingest = Ingest()
+    key = "adaptnav/v1/sensor/gps"
+    codes = []
+    for seq in (0, 1, 2, 5, 6, 1, 2):
+        out = ingest.receive(key, b'{"t":%d,"kind":"position","value":[1.5],"seq":%d}' % (10 + len(codes), seq), 0)
+        codes.append([json.loads(p.payload) for p in out if p.key.endswith("/event")])
+    gaps = [e for es in codes for e in es if e["code"] == "seq_gap"]
+    assert len(gaps) == 1 and gaps[0]["evidence"] == {"lost": 2, "after_seq": 2, "before_seq": 5}
+    assert gaps[0]["type"] == "alarm" and gaps[0]["sensor"] == "gps"
+
+
+def test_a_vehicle_touched_after_a_restore_is_released_when_idle():
+    ingest = Ingest(idle_release_s=10.0)
+    ingest.receive("adaptnav/v1/sensor/gps", SAMPLE % 1, 0)
+    restored = Ingest(idle_release_s=10.0, prefix="adaptnav", engine=ingest.engine())
+    restored.touch("adaptnav", "v1", 5 * 10**9)
+    assert restored.release_idle(20 * 10**9) == [("adaptnav", "v1")] and restored.engine().vehicles == {}

@@ -148,6 +148,8 @@ class Ingest:
         self._routes: dict[str, _Route | None] = {}
         self._last_seen: dict[tuple[str, str], int] = {}
         """(prefix, vehicle) -> receive time (ns) of its last accepted input."""
+        self._seq: dict[tuple[str, str, str], int] = {}
+        """(prefix, vehicle, sensor) -> ``seq`` of the sensor's last accepted sample."""
 
     # -- engines -------------------------------------------------------------------------------------
     def engine(self, prefix: str | None = None) -> Engine | None:
@@ -216,11 +218,25 @@ class Ingest:
                                  what + item.reason)
         if route.is_sensor:
             outputs = engine.feed(vehicle, route.sensor, item, receive_ns / NS)  # type: ignore[arg-type]
+            if item.seq is not None and outputs and any(type(o) is Estimate for o in outputs):  # type: ignore[union-attr]
+                outputs += self._seq_gap(route, item)  # type: ignore[arg-type]
         else:
             outputs = engine.command(vehicle, item)  # type: ignore[arg-type]
         if vehicle in engine.vehicles:
             self._last_seen[route.prefix, vehicle] = receive_ns
         return outputs
+
+    def _seq_gap(self, route: _Route, sample: SensorSample) -> list[Output]:
+        """An ``alarm`` when an accepted sample's ``seq`` skips numbers: samples were lost on the way."""
+        key = (route.prefix, route.vehicle, route.sensor or "")
+        last = self._seq.get(key)
+        self._seq[key] = sample.seq  # type: ignore[assignment]
+        if last is None or not sample.seq > last + 1:  # type: ignore[operator]
+            return []
+        lost = sample.seq - last - 1  # type: ignore[operator]
+        return [Event(route.vehicle, sample.t, EventType.ALARM, route.sensor,
+                      f"{lost} sample(s) lost before this one (seq {last} -> {sample.seq})", Code.SEQ_GAP,
+                      {"lost": lost, "after_seq": last, "before_seq": sample.seq})]
 
     def liveliness(self, key: str, alive: bool, receive_ns: int) -> list[Published]:
         """A sensor's liveliness token ``<prefix>/<vehicle>/alive/<sensor>`` appeared or went."""
@@ -262,6 +278,10 @@ class Ingest:
         return published
 
     # -- idle vehicles -------------------------------------------------------------------------------
+    def touch(self, prefix: str, vehicle: str, receive_ns: int) -> None:
+        """Count ``vehicle`` as seen at ``receive_ns`` (e.g. one restored from a snapshot)."""
+        self._last_seen[prefix, vehicle] = receive_ns
+
     def release_idle(self, now_ns: int) -> list[tuple[str, str]]:
         """Release the vehicles with no accepted input for ``idle_release_s``; returns them."""
         if self.idle_release_ns is None:
@@ -270,6 +290,8 @@ class Ingest:
         idle = [key for key, seen in self._last_seen.items() if seen < horizon]
         for prefix, vehicle in idle:
             del self._last_seen[prefix, vehicle]
+            for key in [k for k in self._seq if k[:2] == (prefix, vehicle)]:
+                del self._seq[key]
             engine = self._engines.get(prefix)
             if engine is not None and engine.release(vehicle):
                 self.stats.released += 1
