@@ -56,6 +56,12 @@ class Vehicle:
         self._next_params_t: float | None = None
         self._proposal: ParamProposal | None = None
         """A proposal made while samples were finalised by a change of the model, applied next."""
+        self._observing = any(getattr(role, "observes", True) for role in (self.tuner, self.indicator))
+        """Whether a role looks at final samples (else they are not handed out at all)."""
+        self._passthrough = getattr(self.indicator, "passthrough", False)
+        """Whether the accuracy indicator publishes the filters' own variances as they are."""
+        self._mode_key: tuple[str, ...] | None = None
+        self._mode = Mode.MEMORY
         self._isolating: tuple[str, float] | None = None
         """(sensor, fault onset) of an isolation whose samples since the onset are to be taken out."""
 
@@ -147,10 +153,15 @@ class Vehicle:
         """``initializing`` while a coordinate in use is still diffuse; else the structure policy's
         override, if it has one (e.g. ``degraded`` during an unresolved conflict), or the mode of the
         sensors in use."""
-        if self.presence.in_use and self.bank is not None and self.bank.position_diffuse():
+        in_use = self.presence.in_use
+        if in_use and self.bank is not None and self.bank.position_diffuse():
             return Mode.INITIALIZING
         override = getattr(self.policy, "mode_override", None)
-        return override if override is not None else steady_mode(self.presence.kinds_in_use())
+        if override is not None:
+            return override
+        if in_use is not self._mode_key:  # (a new tuple whenever the sensors in use change)
+            self._mode_key, self._mode = in_use, steady_mode(self.presence.kinds_in_use())
+        return self._mode
 
     # -- data --------------------------------------------------------------------------------------
     def take(self, sensor: str, sample: SensorSample) -> list[Output]:
@@ -276,7 +287,7 @@ class Vehicle:
         """With ``config.innovations``: the optional Estimate fields of the sample just taken, its
         innovation per axis in units of its predicted standard deviation, its sensor and whether it
         was used (none for a sample that was not compared, or observed a direction for the first time)."""
-        if not self.config.innovations or not results or any(r.diffuse or r.variance <= 0.0 for r in results):
+        if not results or not self.config.innovations or any(r.diffuse or r.variance <= 0.0 for r in results):
             return None
         assert self.bank is not None
         normalized = [0.0] * self.n_axes
@@ -328,7 +339,7 @@ class Vehicle:
         """Hand the final samples to the tuner and the accuracy indicator, once each, in time order;
         apply the tuner's last proposal (or keep it for the next sample when ``apply`` is False)."""
         outputs: list[Output] = []
-        if not entries and (self._proposal is None or not apply):
+        if not self._observing or (not entries and (self._proposal is None or not apply)):
             return outputs
         assert self.bank is not None
         groups = tuple(self.bank.groups)
@@ -354,13 +365,14 @@ class Vehicle:
         assert self.bank is not None
         pos, vel, var_pos, var_vel = self.bank.estimate()
         mode = self.mode()
-        indication = self.indicator.indicate(self.bank, self.params, mode, Indication(var_pos, var_vel))
-        extras = indication.extras
+        extras = None
+        if not self._passthrough:
+            indication = self.indicator.indicate(self.bank, self.params, mode, Indication(var_pos, var_vel))
+            var_pos, var_vel, extras = indication
         if fields:
             extras = {**extras, **fields} if extras else fields
         self.seq += 1
-        est = Estimate(self.name, t, self.seq, pos, vel, indication.var_position, indication.var_velocity,
-                       self.presence.in_use, mode, extras)
+        est = Estimate(self.name, t, self.seq, pos, vel, var_pos, var_vel, self.presence.in_use, mode, extras)
         self.last_estimate = est
         return est
 

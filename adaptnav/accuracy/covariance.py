@@ -17,6 +17,11 @@ if TYPE_CHECKING:
 class CovarianceIndicator:
     """Publishes P[s, s] and h_v P h_v' of each axis (the diffuse placeholder while initializing)."""
 
+    observes = False
+    """It needs no final samples."""
+    passthrough = True
+    """Its indication is the filters' own (the vehicle takes them as they are)."""
+
     @classmethod
     def from_config(cls, vehicle: str, config: EngineConfig) -> CovarianceIndicator:
         return cls()

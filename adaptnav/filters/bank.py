@@ -73,6 +73,8 @@ class FilterBank:
                 for group, f in zip(self.groups, self.filters, strict=True)]
 
     def apply(self, innovations: list[Innovation]) -> tuple[UpdateResult, ...]:
+        if self._single:
+            return (self.filters[0].apply(innovations[0]),)
         return tuple(f.apply(inn) for f, inn in zip(self.filters, innovations, strict=True))
 
     def skip(self, innovations: list[Innovation]) -> tuple[UpdateResult, ...]:
@@ -83,7 +85,7 @@ class FilterBank:
             restart_integrator(f, f.model.measurements[sensor])
 
     def integrated(self, sensor: str) -> bool:
-        return self.filters[0].model.measurements[sensor].integrated
+        return self.filters[0].model.measurements[sensor].integrator is not None
 
     # -- outputs -----------------------------------------------------------------------------------
     def estimate(self) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...], tuple[float, ...]]:

@@ -14,6 +14,9 @@ if TYPE_CHECKING:
 class FixedParams:
     """Learns nothing and proposes nothing."""
 
+    observes = False
+    """It needs no final samples (the vehicle does not hand them out)."""
+
     @classmethod
     def from_config(cls, vehicle: str, config: EngineConfig) -> FixedParams:
         return cls()
