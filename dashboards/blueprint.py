@@ -5,8 +5,9 @@
     rerun run.rrd adaptnav.rbl
 
 The layout itself lives in the package (:mod:`adaptnav.io.rerun.blueprint`), so the daemon and
-the demo embed the same dashboard in every ``.rrd`` they write; this script exports it for
-recordings made elsewhere or for a viewer that should start with it.
+the demo embed the same dashboards in every ``.rrd`` they write (and extend them when a new
+vehicle or parameter kind appears); this script exports them for recordings made elsewhere or for
+a viewer that should start with them.
 """
 
 from __future__ import annotations

@@ -11,6 +11,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 from adaptnav.apps.demo import position_accuracy, run_demo
+from adaptnav.io.rerun.readback import entity_rows
 from adaptnav.sim import TruthTrack, load_scenario, simulate
 from adaptnav.types import Estimate
 
@@ -46,19 +47,16 @@ def test_demo_estimates_every_sample_and_writes_the_recording(
         assert "RMS position error" in line and "predicted RMS sigma" in line
         assert "calibration mean(err²/var)" in line
 
-    df = (
-        RrdReader(args.rrd)
-        .store()
-        .stream()
-        .collect()
-        .reader(index="seq", contents="/aircraft/**")
-        .to_pandas()
-    )
-    estimates = df["/aircraft/along/position/estimate:Scalars:scalars"].dropna()
+    rows = entity_rows(args.rrd)
+    estimates = [r.value for r in rows["/aircraft/along/position/estimate"]]
     assert n_samples - 10 < len(estimates) < n_samples  # the first ones, still initializing, are not drawn
-    assert len(df["/aircraft/cross/position/truth:Scalars:scalars"].dropna()) == n_truth
-    assert len(df["/aircraft/along/position/radio:Scalars:scalars"].dropna()) == 60
+    assert len(rows["/aircraft/cross/position/truth"]) == n_truth
+    assert len(rows["/aircraft/along/position/radio"]) == 60
     assert all(lo <= mid <= hi for lo, mid, hi in estimates)
+    # the daemon asked the engine for innovations: the dashboards plot them, one per estimate drawn
+    innovations = sum(len(rows.get(f"/aircraft/along/innovation/{s}", [])) for s in ("radio", "doppler"))
+    assert len(estimates) - 5 <= innovations <= len(estimates)
+    assert [b.application_id for b in RrdReader(args.rrd).blueprints()] == ["adaptnav"]
 
 
 def test_demo_refuses_bad_arguments(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

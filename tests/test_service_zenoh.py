@@ -285,7 +285,7 @@ def test_state_queryable_answers_per_vehicle(daemon: Daemon, listener: Listener,
     assert set(everyone) == {"adaptnav/v1/state", "adaptnav/v2/state"}
     assert everyone["adaptnav/v2/state"]["estimate"]["t"] == pytest.approx(7.45)
     (unknown,) = listener.session.get("adaptnav/nobody/state", timeout=1.0)
-    assert json.loads(unknown.ok.payload.to_bytes()) == {"vehicle": "nobody", "known": False}
+    assert json.loads(unknown.ok.payload.to_bytes()) == {"vehicle": "nobody", "known": False, "daemon": "adaptnavd"}
     assert daemon.stats.queries >= 4
 
 
@@ -396,13 +396,24 @@ def _serve(*args: str) -> subprocess.Popen[str]:
     )
 
 
+def wait_ready(proc: subprocess.Popen[str]) -> list[str]:
+    """The daemon's stderr lines up to its ready line (log lines may come before it)."""
+    assert proc.stderr is not None
+    lines = []
+    for line in proc.stderr:
+        lines.append(line)
+        if line.startswith("adaptnav serve: listening on"):
+            return lines
+    raise AssertionError(f"serve exited before it was ready: {''.join(lines)}")
+
+
 def test_serve_stops_cleanly_on_sigterm(tmp_path: Path) -> None:
     endpoint = free_endpoint()
     record = tmp_path / "served.mcap"
-    proc = _serve("--listen", endpoint, "--record", str(record), "--rrd", str(tmp_path / "served.rrd"))
+    proc = _serve("--listen", endpoint, "--record", str(record), "--rrd", str(tmp_path / "served.rrd"),
+                  "--state-dir", str(tmp_path / "state"))
     try:
-        assert proc.stderr is not None
-        assert "listening on" in proc.stderr.readline()
+        wait_ready(proc)
         with Listener(endpoint) as tool, SimPublisher(endpoint) as publisher:
             publisher.publish(sim_messages(10, axes=1))
             tool.wait_for(lambda: len(tool.messages("estimate")) == 20)
@@ -414,12 +425,15 @@ def test_serve_stops_cleanly_on_sigterm(tmp_path: Path) -> None:
     topics = {m.topic for m in read_recording(record)}
     assert {"adaptnav/v1/sensor/gps", "adaptnav/v1/estimate", "adaptnav/v1/event"} <= topics
     assert (tmp_path / "served.rrd").stat().st_size > 0
+    snapshot = json.loads((tmp_path / "state" / "adaptnavd.snapshot.json").read_text())
+    assert list(snapshot["engine"]["vehicles"]) == ["v1"]  # the on-exit snapshot
 
 
-def test_serve_refuses_a_public_endpoint() -> None:
-    proc = _serve("--listen", "tcp/0.0.0.0:7447")
+def test_serve_refuses_a_public_endpoint_without_tls_or_authentication() -> None:
+    proc = _serve("--listen", "tcp/0.0.0.0:7447", "--no-state")
     _, err = proc.communicate(timeout=20)
     assert proc.returncode == 2
     assert err.strip().splitlines() == [
-        "adaptnav serve: Zenoh endpoint 'tcp/0.0.0.0:7447' is not a loopback TCP endpoint"
+        "adaptnav serve: invalid option: Zenoh endpoint 'tcp/0.0.0.0:7447' is not a loopback TCP endpoint: "
+        "listening off loopback needs tls/ endpoints or [security.auth] users_file"
     ]

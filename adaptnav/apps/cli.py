@@ -1,21 +1,52 @@
-"""The ``adaptnav`` command: design, simulate, replay, serve, demo, bench.
+"""The ``adaptnav`` command.
 
-Each subcommand is a thin shell over a library function, so everything the command does can be
-called and tested from Python too.
+Each subcommand is a thin shell over a library function, so everything a command does can be
+called and tested from Python too. Every ``--help`` shows the defaults.
+
+Exit codes, the same for every subcommand:
+
+* ``0``: done (for ``serve`` and ``record``: stopped cleanly by SIGTERM or SIGINT);
+* ``1``: the command could not do its work: an input that cannot be read, an endpoint that is
+  taken or cannot be reached, a daemon that does not answer, a run that produced no usable result;
+* ``2``: a usage or configuration error: a bad option, an invalid configuration file (the message
+  is one line naming the field);
+* ``130``: interrupted by Ctrl-C where that is not the normal way to stop.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import importlib.util
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+
+from adaptnav import __version__
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="adaptnav", description=__doc__)
-    sub = p.add_subparsers(dest="command", required=True)
+class DefaultsFormatter(argparse.RawDescriptionHelpFormatter):
+    """Shows ``(default: X)`` after every option that has a real default and does not say it itself."""
 
-    d = sub.add_parser("design", help="optimal-filter synthesis report for a sensor set")
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        hidden = default is None or default is False or default is argparse.SUPPRESS or default in ([], "")
+        if "default" not in text and not hidden and action.option_strings and action.nargs != 0:
+            text += " (default: %(default)s)"
+        return text
+
+
+def _has(module: str) -> bool:
+    return importlib.util.find_spec(module) is not None
+
+
+def _sub(sub: argparse._SubParsersAction, name: str, help_: str) -> argparse.ArgumentParser:
+    return sub.add_parser(name, help=help_, description=help_, formatter_class=DefaultsFormatter)
+
+
+def _design(d: argparse.ArgumentParser) -> None:
     d.add_argument("scenario", nargs="?", help="scenario TOML (built-in name or path) whose sensors to design for")
     d.add_argument("--sensor", action="append", default=[], metavar="KIND:k=v,...",
                    help="a sensor, e.g. position:sigma2=1e6 or velocity:sigma2=1,B2=0.01 (repeatable)")
@@ -23,70 +54,163 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--mistune", type=float, action="append", default=[],
                    help="factor by which every sigma2 is mistuned in the criticality table (repeatable)")
 
-    s = sub.add_parser("simulate", help="simulate a scenario into a wire-v1 MCAP recording")
+
+def _simulate_arguments(s: argparse.ArgumentParser) -> None:
+    from adaptnav.apps.simulate_zenoh import add_arguments as add_simulate_zenoh
+
     s.add_argument("scenario", nargs="?", help="scenario TOML path or built-in name (see --list)")
-    s.add_argument("--output", "-o", help="output .mcap")
+    s.add_argument("--output", "-o", help="output .mcap (default: SCENARIO.mcap)")
     s.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
     s.add_argument("--list", action="store_true", help="list built-in scenarios and exit")
+    add_simulate_zenoh(s)
 
-    r = sub.add_parser("replay", help="run the estimator offline over a wire-v1 recording")
+
+def _replay_arguments(r: argparse.ArgumentParser) -> None:
+    from adaptnav.apps.replay_zenoh import add_arguments as add_replay_zenoh
+
     r.add_argument("input", help="input .mcap")
-    r.add_argument("--output", "-o", required=True, help="output .mcap with estimate, params, event channels")
+    r.add_argument("--output", "-o", help="output .mcap with estimate, params, event channels (required "
+                                          "unless --zenoh)")
     r.add_argument("--config", help="estimator configuration TOML")
     r.add_argument("--no-progress", action="store_true", help="no progress bar even on a terminal")
+    r.add_argument("--two-pass", action="store_true", help="learn the parameters in a first pass, estimate with "
+                                                           "them in a second")
+    add_replay_zenoh(r)
 
-    v = sub.add_parser("serve", help="run the estimator daemon on Zenoh")
-    v.add_argument("--config", help="estimator configuration TOML")
-    v.add_argument("--listen", default="tcp/127.0.0.1:7447", help="Zenoh endpoint the daemon listens on")
-    v.add_argument("--prefix", default="adaptnav", help="key-expression prefix")
-    v.add_argument("--rrd", help="also log to this Rerun .rrd file")
-    v.add_argument("--rerun-url", help="also stream to a Rerun viewer/proxy at this gRPC URL")
-    v.add_argument("--record", help="also record inputs and outputs to this .mcap")
 
-    m = sub.add_parser("demo", help="simulated vehicle + daemon over Zenoh on loopback, with a Rerun recording")
-    m.add_argument("--scenario", default="aircraft_pos_vel", help="built-in scenario name or TOML path")
-    m.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's)")
-    m.add_argument("--speed", type=float, default=0.0, help="real-time factor; 0 publishes as fast as possible")
-    m.add_argument("--rrd", default="adaptnav-demo.rrd", help="Rerun recording to write")
-    m.add_argument("--listen", default="tcp/127.0.0.1:7447", help="Zenoh endpoint for the daemon")
-
-    b = sub.add_parser("bench", help="the benchmarks, each printed with its method")
+def _bench(b: argparse.ArgumentParser) -> None:
     b.add_argument("which", nargs="*", default=[],
                    help="efficiency, throughput, tuning, structure, accuracy, service (default: efficiency "
                         "and throughput)")
     b.add_argument("--runs", type=int, default=None, help="Monte Carlo runs per scenario")
     b.add_argument("--quick", action="store_true", help="fewer runs and samples (a smoke test)")
+
+
+def _from(module: str) -> Callable[[argparse.ArgumentParser], None]:
+    def add(p: argparse.ArgumentParser) -> None:
+        importlib.import_module(module).add_arguments(p)
+
+    return add
+
+
+_SUBCOMMANDS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None]]] = {
+    "design": ("optimal-filter synthesis report for a sensor set", _design),
+    "simulate": ("simulate a scenario into a wire-v1 MCAP recording, or live onto Zenoh", _simulate_arguments),
+    "replay": ("run the estimator offline over a wire-v1 recording, or replay it onto Zenoh", _replay_arguments),
+    "serve": ("run the estimator daemon on Zenoh", _from("adaptnav.apps.serve")),
+    "record": ("record a Zenoh stream to MCAP (crash-safe: readable up to its last flush)",
+               _from("adaptnav.apps.record")),
+    "state": ("ask a running daemon for a vehicle's state (or its health)", _from("adaptnav.apps.state")),
+    "sensor": ("publish a real sensor (NMEA 0183, gpsd, CSV) on Zenoh or into MCAP", _from("adaptnav.apps.sensor")),
+    "demo": ("simulated vehicle + daemon over Zenoh on loopback, with the Rerun dashboards",
+             _from("adaptnav.apps.demo")),
+    "evaluate": ("score a replay's outputs against the recorded truth", _from("adaptnav.apps.evaluate")),
+    "bench": ("the benchmarks, each printed with its method", _bench),
+}
+
+
+def _parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
+    """The parser; only the chosen subcommand's options are built (each imports what it needs)."""
+    p = argparse.ArgumentParser(prog="adaptnav", description=__doc__, formatter_class=DefaultsFormatter)
+    p.add_argument("--version", action="version", version=f"adaptnav {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    chosen = next((a for a in argv if not a.startswith("-")), None)
+    for name, (help_, add) in _SUBCOMMANDS.items():
+        if name == "evaluate" and not _has("adaptnav.apps.evaluate"):
+            continue
+        parser = _sub(sub, name, help_)
+        if name == chosen:
+            add(parser)
     return p
 
 
+def _replay(args: argparse.Namespace) -> int:
+    if args.zenoh:
+        from adaptnav.apps.replay_zenoh import run_replay_zenoh
+
+        return run_replay_zenoh(args)
+    if not args.output:
+        print("adaptnav replay: give --output OUT.mcap (or --zenoh to publish the recording)", file=sys.stderr)
+        return EXIT_USAGE
+    if args.two_pass:
+        return _two_pass(args)
+    from adaptnav.apps.replay import run_replay
+
+    return run_replay(args)
+
+
+def _two_pass(args: argparse.Namespace) -> int:
+    """``replay --two-pass``: :func:`adaptnav.apps.two_pass.two_pass_replay` (its own ``run_two_pass``
+    when it has one)."""
+    if not _has("adaptnav.apps.two_pass"):
+        print("adaptnav replay: --two-pass is not available in this version", file=sys.stderr)
+        return EXIT_USAGE
+    module = importlib.import_module("adaptnav.apps.two_pass")
+    if hasattr(module, "run_two_pass"):
+        return module.run_two_pass(args)
+    from adaptnav.config import EngineConfig
+    from adaptnav.io.mcap.recording import RecordingError
+
+    try:
+        config = EngineConfig.from_toml(args.config) if args.config else None
+    except ValueError as exc:
+        print(f"adaptnav replay: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        stats = module.two_pass_replay(args.input, args.output, config)
+    except RecordingError as exc:
+        print(f"adaptnav replay: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except OSError as exc:
+        print(f"adaptnav replay: cannot write {args.output}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_FAILED
+    if stats.input_error is not None:
+        print(f"adaptnav replay: warning: {stats.input_error}", file=sys.stderr)
+    print(f"adaptnav replay --two-pass: {stats.samples} samples, {stats.outputs} outputs, "
+          f"{sum(stats.stretches.values())} stationary stretches, {stats.wall_s:.1f} s", file=sys.stderr)
+    return EXIT_OK
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    if args.zenoh:
+        from adaptnav.apps.simulate_zenoh import run_simulate_zenoh
+
+        return run_simulate_zenoh(args)
+    from adaptnav.apps.simulate import run_simulate
+
+    return run_simulate(args)
+
+
+def _command(module: str, function: str) -> Callable[[argparse.Namespace], int]:
+    def run(args: argparse.Namespace) -> int:
+        return getattr(importlib.import_module(module), function)(args)
+
+    return run
+
+
+_COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
+    "design": _command("adaptnav.apps.design", "run_design"),
+    "simulate": _simulate,
+    "replay": _replay,
+    "serve": _command("adaptnav.apps.serve", "run_serve"),
+    "record": _command("adaptnav.apps.record", "run_record"),
+    "state": _command("adaptnav.apps.state", "run_state"),
+    "sensor": _command("adaptnav.apps.sensor", "run_sensor"),
+    "demo": _command("adaptnav.apps.demo", "run_demo"),
+    "evaluate": _command("adaptnav.apps.evaluate", "run_evaluate"),
+    "bench": _command("adaptnav.apps.bench", "run_bench"),
+}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``adaptnav`` console script."""
-    args = _parser().parse_args(argv)
-    if args.command == "design":
-        from adaptnav.apps.design import run_design
-
-        return run_design(args)
-    if args.command == "simulate":
-        from adaptnav.apps.simulate import run_simulate
-
-        return run_simulate(args)
-    if args.command == "replay":
-        from adaptnav.apps.replay import run_replay
-
-        return run_replay(args)
-    if args.command == "serve":
-        from adaptnav.apps.serve import run_serve
-
-        return run_serve(args)
-    if args.command == "demo":
-        from adaptnav.apps.demo import run_demo
-
-        return run_demo(args)
-    if args.command == "bench":
-        from adaptnav.apps.bench import run_bench
-
-        return run_bench(args)
-    raise AssertionError(args.command)
+    """Entry point of the ``adaptnav`` console script (exit codes: see the module docstring)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = _parser(argv).parse_args(argv)
+    try:
+        return _COMMANDS[args.command](args)
+    except KeyboardInterrupt:
+        print(f"adaptnav {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -1,6 +1,9 @@
 """``adaptnav demo``: a simulated vehicle, the daemon and a client tool, all over Zenoh on loopback.
 
-In one process: the daemon (router on ``--listen``) with a Rerun logger writing ``--rrd``; a
+In one process: the daemon (router on ``--listen``) with a Rerun logger writing ``--rrd`` (the
+dashboards of :mod:`adaptnav.io.rerun.blueprint` are in the file: ``rerun adaptnav-demo.rrd``
+shows them); with ``--serve`` also a web viewer bound to loopback that shows them live, and with
+``--screenshot FILE.png`` a headless picture of them at the end; a
 :class:`SimPublisher` client that puts the scenario's sensor samples, truth and commands on the
 wire and holds each sensor's liveliness token; and a client that subscribes to the estimates and
 events. The estimator starts from its default priors (only the axis names are configured) and
@@ -14,8 +17,11 @@ viewer is started.
 
 from __future__ import annotations
 
+import argparse
 import math
+import subprocess
 import sys
+import time
 from argparse import Namespace
 from collections.abc import Sequence
 from pathlib import Path
@@ -67,6 +73,20 @@ def position_accuracy(
     return result
 
 
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario", default="aircraft_pos_vel", help="built-in scenario name or TOML path")
+    p.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's)")
+    p.add_argument("--speed", type=float, default=0.0, help="real-time factor; 0 publishes as fast as possible")
+    p.add_argument("--rrd", default="adaptnav-demo.rrd", help="Rerun recording to write")
+    p.add_argument("--listen", default="tcp/127.0.0.1:7447", help="Zenoh endpoint for the daemon")
+    p.add_argument("--serve", action="store_true", help="also show the dashboards live in a web viewer on loopback "
+                                                        "(then keep serving until Ctrl-C)")
+    p.add_argument("--web-port", type=int, default=9090, help="web viewer port with --serve")
+    p.add_argument("--grpc-port", type=int, default=9877, help="Rerun gRPC proxy port with --serve")
+    p.add_argument("--screenshot", metavar="FILE.png", help="also render the dashboards headless to this PNG "
+                                                            "(needs a Vulkan driver) (default: no)")
+
+
 def run_live(
     sim_messages: Sequence[SimMessage],
     axes: dict[str, tuple[str, ...]],
@@ -80,7 +100,8 @@ def run_live(
 
     ``config`` holds the estimator's priors; by default only the axes are configured and every
     sensor gets the prior of its kind."""
-    engine = Engine(config or EngineConfig(vehicles={v: VehicleConfig(axes=names) for v, names in axes.items()}))
+    config = config or EngineConfig(vehicles={v: VehicleConfig(axes=names) for v, names in axes.items()})
+    engine = Engine(config.model_copy(update={"innovations": True}))  # the dashboards plot them
     with Daemon(engine, listen, prefix, rerun=logger), EstimateCollector(listen, prefix) as collector:
         with SimPublisher(listen, prefix, speed=speed, silence_periods=SILENCE_PERIODS) as publisher:
             stats = publisher.publish(sim_messages)
@@ -126,8 +147,37 @@ def _summary(
     return "\n".join(lines)
 
 
+class WebViewer:
+    """``rerun --serve-web`` bound to loopback (no file arguments: given one it spins a core), stopped on exit."""
+
+    def __init__(self, grpc_port: int, web_port: int) -> None:
+        from adaptnav.io.rerun.screenshot import viewer_binary
+
+        binary = viewer_binary()
+        if binary is None:
+            raise RuntimeError("the Rerun viewer is not installed")
+        self.grpc_url = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
+        self.page = (f"http://127.0.0.1:{web_port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc_port}%2Fproxy")
+        self._process = subprocess.Popen(
+            [binary, "--serve-web", "--bind", "127.0.0.1", "--port", str(grpc_port), "--web-viewer-port",
+             str(web_port)], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(1.0)
+        if self._process.poll() is not None:
+            raise RuntimeError(f"the web viewer did not start (ports {grpc_port}, {web_port} taken?)")
+
+    def close(self) -> None:
+        self._process.terminate()
+        try:
+            self._process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self._process.kill()
+            self._process.wait()
+
+
 def run_demo(args: Namespace) -> int:
-    """``adaptnav demo`` (args: scenario, duration, speed, rrd, listen); 0 when every sample was estimated."""
+    """``adaptnav demo`` (args: scenario, duration, speed, rrd, listen, serve, screenshot); 0 when every
+    sample was estimated."""
+    serve, screenshot = getattr(args, "serve", False), getattr(args, "screenshot", None)
     try:
         listen = check_loopback_endpoint(args.listen)
         scenario = load_scenario(args.scenario)
@@ -139,8 +189,13 @@ def run_demo(args: Namespace) -> int:
     duration = scenario.duration if args.duration is None else min(args.duration, scenario.duration)
     sim = simulate(scenario)
     sim_messages = [m for m in sim.messages() if m.t < duration]
+    viewer = None
     try:
         logger = RerunLogger(f"adaptnav-demo-{scenario.name}", axes=sim.axes).save(args.rrd)
+        if serve:
+            viewer = WebViewer(args.grpc_port, args.web_port)
+            logger.connect_grpc(viewer.grpc_url)
+            print(f"adaptnav demo: dashboards live at {viewer.page}", flush=True)
     except RuntimeError as exc:  # rerun reports a file it cannot create as RuntimeError
         print(f"adaptnav demo: {exc}", file=sys.stderr)
         return 2
@@ -152,9 +207,11 @@ def run_demo(args: Namespace) -> int:
         print(
             f"adaptnav demo: cannot listen on {listen} (is `adaptnav serve` running?): {exc}", file=sys.stderr
         )
-        return 1
-    finally:
         logger.close()
+        if viewer is not None:
+            viewer.close()
+        return 1
+    logger.close()
     since = duration / 2  # the second half of the run: past the start-up transient
     accuracy = {
         (vehicle, axis): c
@@ -162,7 +219,33 @@ def run_demo(args: Namespace) -> int:
         for axis, c in position_accuracy(collector.estimates, run.truth, vehicle, run.axes, since).items()
     }
     print(_summary(scenario.name, duration, stats, collector, accuracy, since, args.rrd))
+    if screenshot:
+        _screenshot(args.rrd, screenshot)
+    if viewer is not None:
+        _serve_until_interrupted(viewer)
     if not accuracy or not all(math.isfinite(c.nees) for c in accuracy.values()):
         print("adaptnav demo: no usable estimates came back", file=sys.stderr)
         return 1
     return 0
+
+
+def _screenshot(rrd: str, png: str) -> None:
+    from adaptnav.io.rerun.screenshot import render
+
+    try:
+        views = render(rrd, png)
+    except (RuntimeError, TimeoutError, OSError) as exc:
+        print(f"adaptnav demo: no screenshot: {exc}", file=sys.stderr)
+        return
+    print(f"  rendered {len(views)} dashboard views to {png}")
+
+
+def _serve_until_interrupted(viewer: WebViewer) -> None:
+    print(f"adaptnav demo: serving the dashboards at {viewer.page} until Ctrl-C", flush=True)
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        viewer.close()

@@ -19,7 +19,8 @@ per field. :class:`ChunkedWriter` writes a whole file as the ``mcap`` library's 
 with its default options (chunks of 1 MiB, message and chunk indexes, schemas, channels,
 statistics, metadata indexes and summary offsets in the summary, CRCs of chunks and summary),
 byte for byte, but assembles each chunk in one buffer; every record except the two above is
-written by the library's own record classes.
+written by the library's own record classes. :meth:`ChunkedWriter.checkpoint` makes the file
+complete as it stands at any time (a recorder killed later leaves a readable file).
 """
 
 from __future__ import annotations
@@ -191,6 +192,24 @@ class ChunkedWriter:
     def finish(self) -> None:
         """Write the last chunk, the Data End record, the summary, the footer and the magic."""
         self._finish_chunk()
+        self._write_tail(chunk_indexes=True)
+        self._stream.truncate()  # what is left of a longer checkpoint tail
+
+    def checkpoint(self) -> None:
+        """Make the file complete as it stands, and step back so that writing goes on over the tail.
+
+        Finishes the chunk in progress and writes a Data End record, a summary without chunk
+        indexes (readers then read the file linearly, as the ``mcap`` reader does without them),
+        a footer and the magic. A writer killed afterwards leaves a valid MCAP file holding
+        everything up to the checkpoint; one killed while writing the next chunk leaves that
+        chunk torn, which sequential readers stop at."""
+        self._finish_chunk()
+        position = self._stream.tell()
+        self._write_tail(chunk_indexes=False)
+        self._stream.flush()
+        self._stream.seek(position)
+
+    def _write_tail(self, chunk_indexes: bool) -> None:
         DataEnd(data_section_crc=0).write(self._builder)
         self._flush()
         summary_start = self._stream.tell()
@@ -201,9 +220,12 @@ class ChunkedWriter:
             message_start_time=self._start_time, message_end_time=self._end_time,
             channel_message_counts=self._counts,
         )
-        groups = ((Opcode.SCHEMA, self._schemas), (Opcode.CHANNEL, self._channels),
-                  (Opcode.STATISTICS, [statistics]), (Opcode.CHUNK_INDEX, self._chunk_indexes),
-                  (Opcode.ATTACHMENT_INDEX, []), (Opcode.METADATA_INDEX, self._metadata_indexes))
+        groups = [(Opcode.SCHEMA, self._schemas), (Opcode.CHANNEL, self._channels),
+                  (Opcode.STATISTICS, [statistics])]
+        if chunk_indexes:
+            groups.append((Opcode.CHUNK_INDEX, self._chunk_indexes))
+            groups.append((Opcode.ATTACHMENT_INDEX, []))
+        groups.append((Opcode.METADATA_INDEX, self._metadata_indexes))
         summary = RecordBuilder()
         offsets = []
         for opcode, records in groups:

@@ -21,6 +21,7 @@ import itertools
 import math
 import os
 import struct
+import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from typing import IO
 
@@ -70,25 +71,57 @@ def seconds_to_ns(t: float) -> int:
 # ---------------------------------------------------------------- writing
 
 
+def _joined_axes(vehicle: str, names: Sequence[str]) -> str:
+    """The metadata value of a vehicle's axis names; ValueError if they break the wire-v1 rules."""
+    if not is_name(vehicle):
+        raise ValueError(f"bad vehicle name {vehicle!r}")
+    if not names or any("," in n or not n for n in names):
+        raise ValueError(f"axis names of {vehicle} must be non-empty and free of commas: {list(names)}")
+    return ",".join(names)
+
+
 class RecordingWriter:
     """Writes a wire-v1 recording; use as a context manager (the file is finished on exit).
 
     ``write`` accepts the topics that carry a payload (sensor, command, estimate, params, event,
     truth); their schema follows from the topic's kind.
+
+    Crash safety: with ``flush_interval_s`` the file is made complete (a checkpoint: the chunk in
+    progress, a summary and a footer, flushed to the operating system) at least that often while
+    messages come (checked at each :meth:`write` and :meth:`tick`), so a writer killed with
+    SIGKILL leaves a file that every MCAP reader opens, holding everything up to the last
+    checkpoint. ``fsync`` also forces each checkpoint to the disk (against power loss). Without
+    ``flush_interval_s`` (replay) the bytes depend only on the messages: two runs give equal files.
+    The axis names of each vehicle are stored in ``adaptnav`` metadata: in crash-safe mode one
+    record per vehicle as soon as they are known, else one record for all at close.
     """
 
     def __init__(self, path: str | os.PathLike[str], library: str = f"adaptnav {__version__}",
-                 axes: Mapping[str, Sequence[str]] | None = None) -> None:
-        self._axes: dict[str, str] = {}
+                 axes: Mapping[str, Sequence[str]] | None = None, flush_interval_s: float | None = None,
+                 fsync: bool = False) -> None:
+        if flush_interval_s is not None and not flush_interval_s > 0:
+            raise ValueError(f"flush_interval_s must be > 0, got {flush_interval_s}")
         for vehicle, names in (axes or {}).items():
-            self.set_axes(vehicle, names)
+            _joined_axes(vehicle, names)  # refused before the file is created
+        self._axes: dict[str, str] = {}
+        self._unwritten_axes: dict[str, str] = {}
+        """Axis names for the one metadata record written at close (without flush_interval_s)."""
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._closed = False
+        self._flush_interval_s = flush_interval_s
+        self._fsync = fsync
+        self._dirty = False
+        self._last_checkpoint = time.monotonic()
+        self.checkpoints = 0
         self._file: IO[bytes] = open(path, "wb")  # noqa: SIM115 - closed in close()
         # zstd level 1: on wire-v1 JSON twice as fast as the default level 3, and smaller
         self._writer = ChunkedWriter(self._file, compression="zstd", zstd_level=1)
         self._writer.start(profile="", library=library)
+        for vehicle, names in (axes or {}).items():
+            self.set_axes(vehicle, names)
+        if flush_interval_s is not None:
+            self.checkpoint()  # a valid (empty) file from the start
 
     def __enter__(self) -> RecordingWriter:
         return self
@@ -97,12 +130,16 @@ class RecordingWriter:
         self.close()
 
     def set_axes(self, vehicle: str, names: Sequence[str]) -> None:
-        """Record the axis names of ``vehicle`` (written in the ``adaptnav`` metadata at close)."""
-        if not is_name(vehicle):
-            raise ValueError(f"bad vehicle name {vehicle!r}")
-        if not names or any("," in n or not n for n in names):
-            raise ValueError(f"axis names of {vehicle} must be non-empty and free of commas: {list(names)}")
-        self._axes[vehicle] = ",".join(names)
+        """Record the axis names of ``vehicle`` (an ``adaptnav`` metadata record, written at once)."""
+        joined = _joined_axes(vehicle, names)
+        if self._axes.get(vehicle) == joined:
+            return
+        self._axes[vehicle] = joined
+        if self._flush_interval_s is not None:  # crash-safe: at once, one record per vehicle
+            self._writer.add_metadata(METADATA_NAME, {f"axes.{vehicle}": joined})
+            self._dirty = True
+        else:
+            self._unwritten_axes[vehicle] = joined
 
     def _channel(self, topic: str) -> int:
         parts = parse_topic(topic)
@@ -127,17 +164,39 @@ class RecordingWriter:
         if log_time_ns < 0 or publish_time_ns < 0:
             raise ValueError(f"negative time on {topic}: MCAP times are unsigned nanoseconds")
         self._writer.add_message(channel_id, log_time_ns, data, publish_time_ns)
+        self._dirty = True
+        if self._flush_interval_s is not None:
+            self.tick()
+
+    def tick(self) -> None:
+        """Checkpoint if ``flush_interval_s`` has passed since the last one and something was written."""
+        if (self._flush_interval_s is not None and self._dirty
+                and time.monotonic() - self._last_checkpoint >= self._flush_interval_s):
+            self.checkpoint()
+
+    def checkpoint(self) -> None:
+        """Make the file complete as it stands (see the class docstring)."""
+        self._writer.checkpoint()
+        self._file.flush()
+        if self._fsync:
+            os.fsync(self._file.fileno())
+        self._dirty = False
+        self._last_checkpoint = time.monotonic()
+        self.checkpoints += 1
 
     def close(self) -> None:
-        """Write the metadata and the summary, and close the file (idempotent)."""
+        """Write the summary and close the file (idempotent)."""
         if self._closed:
             return
         self._closed = True
         try:
-            if self._axes:
-                axes = {f"axes.{vehicle}": names for vehicle, names in sorted(self._axes.items())}
+            if self._unwritten_axes:
+                axes = {f"axes.{vehicle}": names for vehicle, names in sorted(self._unwritten_axes.items())}
                 self._writer.add_metadata(METADATA_NAME, axes)
             self._writer.finish()
+            self._file.flush()
+            if self._fsync:
+                os.fsync(self._file.fileno())
         finally:
             self._file.close()
 

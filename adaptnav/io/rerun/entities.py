@@ -2,18 +2,29 @@
 
 Per vehicle ``v`` and axis ``a``::
 
-    /v/a/position/estimate      three series: estimate - 2 sigma, estimate, estimate + 2 sigma
-    /v/a/position/truth         simulated ground truth (when available)
-    /v/a/position/<sensor>      measurements of a position sensor, as points
-    /v/a/velocity/...           the same for velocity (velocity sensors' measurements)
-    /v/a/acceleration/<sensor>  accelerometer outputs, as points
-    /v/a/variance/position      predicted error variance of the position estimate
-    /v/a/variance/velocity      predicted error variance of the velocity estimate
-    /v/params/<owner>/<name>    spectral parameter value -+ 2 SE (owner ``motion`` or a sensor)
-    /v/events                   events, as a text log
+    /v/a/position/estimate       three series: estimate - 2 sigma, estimate, estimate + 2 sigma
+    /v/a/position/truth          simulated ground truth (when available)
+    /v/a/position/<sensor>       measurements of a position sensor, as points
+    /v/a/velocity/...            the same for velocity (velocity sensors' measurements)
+    /v/a/acceleration/<sensor>   accelerometer outputs, as points
+    /v/a/innovation/<sensor>     the sample's innovation in units of its predicted sigma, as points
+    /v/a/innovation/bounds       the +-2 guides of a normalised innovation
+    /v/variance/a/position       log10 of the predicted error variance of the position estimate
+    /v/variance/a/velocity       log10 of the predicted error variance of the velocity estimate
+    /v/params/<name>/<owner>     log10 of a spectral parameter, value -+ 2 SE (owner ``motion`` or a
+                                 sensor; ``.../<owner>/<axis>`` when the axes differ)
+    /v/mode                      the operating mode, as state changes
+    /v/structure/<sensor>        whether the sensor is in use, not used, isolated or gone
+    /v/events                    events, as a text log
+
+and across vehicles::
+
+    /fleet/sigma/<v>             log10 of the largest predicted position sigma of each vehicle
+    /fleet/mode/<v>              each vehicle's mode
 
 Vehicle, axis and sensor names follow the wire rule ``[A-Za-z0-9_-]{1,64}``, so they are valid
-entity path parts as they are.
+entity path parts as they are. The one timeline is ``time``: the sample time in seconds since the
+start of the run (a duration).
 """
 
 from __future__ import annotations
@@ -24,6 +35,9 @@ BAND_NAMES = ("estimate - 2σ", "estimate", "estimate + 2σ")
 """Series names of a band entity, in the order of the logged scalars (lower, centre, upper)."""
 
 QUANTITIES = ("position", "velocity")
+TIMELINE = "time"
+"""The duration timeline of sample time since the start of the run."""
+FLEET = "fleet"
 
 
 def axis_names(count: int, names: Sequence[str] | None = None) -> tuple[str, ...]:
@@ -50,18 +64,46 @@ def measurement_path(vehicle: str, axis: str, kind: str, sensor: str) -> str:
     return f"{quantity_path(vehicle, axis, kind)}/{sensor}"
 
 
-def variance_path(vehicle: str, axis: str, quantity: str | None = None) -> str:
-    """The predicted variance of one quantity, or (``quantity=None``) the parent of both."""
-    base = f"/{vehicle}/{axis}/variance"
-    return base if quantity is None else f"{base}/{quantity}"
+def innovation_path(vehicle: str, axis: str, sensor: str | None = None) -> str:
+    """A sensor's normalised innovations on one axis, or (``sensor=None``) the plot of them all."""
+    base = f"/{vehicle}/{axis}/innovation"
+    return base if sensor is None else f"{base}/{sensor}"
 
 
-def params_path(vehicle: str, owner: str | None = None, name: str | None = None) -> str:
-    """A parameter series, or (without ``owner`` and ``name``) the parent of all of a vehicle's."""
-    if owner is None or name is None:
-        return f"/{vehicle}/params"
-    return f"/{vehicle}/params/{owner}/{name}"
+def variance_path(vehicle: str, axis: str | None = None, quantity: str | None = None) -> str:
+    """log10 of a predicted variance, or (without ``quantity``/``axis``) the parent of several."""
+    base = f"/{vehicle}/variance"
+    if axis is None:
+        return base
+    return f"{base}/{axis}" if quantity is None else f"{base}/{axis}/{quantity}"
+
+
+def params_path(vehicle: str, name: str | None = None, owner: str | None = None, axis: str | None = None) -> str:
+    """A parameter series, the plot of one parameter kind (``name``), or the parent of all."""
+    base = f"/{vehicle}/params"
+    for part in (name, owner, axis):
+        if part is None:
+            return base
+        base = f"{base}/{part}"
+    return base
+
+
+def mode_path(vehicle: str) -> str:
+    return f"/{vehicle}/mode"
+
+
+def structure_path(vehicle: str, sensor: str | None = None) -> str:
+    base = f"/{vehicle}/structure"
+    return base if sensor is None else f"{base}/{sensor}"
 
 
 def events_path(vehicle: str) -> str:
     return f"/{vehicle}/events"
+
+
+def fleet_sigma_path(vehicle: str | None = None) -> str:
+    return f"/{FLEET}/sigma" if vehicle is None else f"/{FLEET}/sigma/{vehicle}"
+
+
+def fleet_mode_path(vehicle: str | None = None) -> str:
+    return f"/{FLEET}/mode" if vehicle is None else f"/{FLEET}/mode/{vehicle}"

@@ -1,16 +1,19 @@
 """Log the estimator's inputs and outputs to Rerun, batched so logging stays cheap.
 
-Logging a message only appends it, with its two time stamps, to the buffer of its kind (per
-vehicle, sensor and axis count). The buffers are turned into numpy columns and sent with
-``send_columns`` when ``batch_rows`` messages are waiting, when ``max_delay_s`` of wall time has
-passed since the last send (so a live viewer lags by at most that much while data flows), and on
+Logging a message only appends it, with its time stamp, to the buffer of its kind (per vehicle,
+sensor and axis count). The buffers are turned into numpy columns and sent with ``send_columns``
+when ``batch_rows`` messages are waiting, when ``max_delay_s`` of wall time has passed since the
+last send (so a live viewer lags by at most that much while data flows), and on
 :meth:`RerunLogger.flush`. A row-wise ``rr.log`` costs 50-80 µs; this costs a few µs per message.
 
-Two timelines: ``sensor_time``, the sample time as ``np.datetime64(t_ns, "ns")`` (float seconds
-would lose sub-microsecond precision), and ``seq``, the index of the message in the order the
-logger received it. Rerun has no confidence-band primitive, so each estimate is logged as three
+The one timeline is ``time``, a *duration*: the sample time in seconds since ``time_origin``
+(default: the first time logged), computed in integer nanoseconds so that no precision is lost
+even for epoch times. Rerun has no confidence-band primitive, so each estimate is logged as three
 series of one entity: estimate - 2 sigma, estimate, estimate + 2 sigma, with sigma the square root
-of the predicted error variance. Entity paths: :mod:`adaptnav.io.rerun.entities`.
+of the predicted error variance. What spans decades (variances, spectral parameters, the fleet's
+sigmas) is logged as its log10, since Rerun 0.41 has no logarithmic axis. The mode and each
+sensor's part in the structure are logged as state changes, only when they change. Entity paths:
+:mod:`adaptnav.io.rerun.entities`; colours: :mod:`adaptnav.io.rerun.styles`.
 
 A logger is not thread-safe: one thread (the daemon's worker) owns it. It never spawns a viewer.
 """
@@ -18,6 +21,7 @@ A logger is not thread-safe: one thread (the daemon's worker) owns it. It never 
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -30,21 +34,17 @@ import rerun as rr
 
 from adaptnav.io.mcap.recording import seconds_to_ns
 from adaptnav.io.rerun import entities as ent
-from adaptnav.io.rerun.blueprint import APP_ID, build_blueprint
-from adaptnav.types import Estimate, Event, Output, ParamReport, SensorSample, Truth
+from adaptnav.io.rerun import styles
+from adaptnav.io.rerun.blueprint import APP_ID, DEFAULT_PARAMS, build_blueprint
+from adaptnav.types import Estimate, Event, EventType, Mode, Output, ParamReport, SensorSample, Truth
 
 log = logging.getLogger(__name__)
 
-_ESTIMATE_STYLE = {
-    "colors": ([120, 170, 255], [0, 90, 255], [120, 170, 255]),
-    "widths": (1.0, 2.0, 1.0),
-    "names": ent.BAND_NAMES,
-}
-_TRUTH_STYLE = {"colors": [0, 170, 0], "names": "truth", "widths": 1.0}
-_MEASUREMENT_COLOURS = ([255, 110, 0], [200, 0, 160], [140, 90, 0], [0, 150, 160], [230, 30, 30])
-_MAX_TIME_S = 9.2e9
-"""Times beyond about ±292 years from 1970 do not fit int64 nanoseconds."""
+_MAX_DURATION_NS = 9_000_000_000 * 1_000_000_000
+"""Durations beyond about ±285 years do not fit int64 nanoseconds."""
 _WARNING_EVENTS = frozenset({"sensor_left", "fault", "alarm", "input_rejected"})
+LOG_FLOOR = 1e-2
+"""The lower end of a log10 band is at least value x LOG_FLOOR (value - 2 SE may be <= 0)."""
 
 Array = npt.NDArray[np.float64]
 
@@ -59,13 +59,43 @@ def band(centre: npt.ArrayLike, variance: npt.ArrayLike) -> Array:
     return np.stack([centre - two_sigma, centre, centre + two_sigma], axis=-1)
 
 
+def log10_positive(x: npt.ArrayLike) -> Array:
+    """log10 of ``x`` where it is positive, NaN (a gap in the plot) elsewhere."""
+    x = np.asarray(x, dtype=np.float64)
+    out = np.full(x.shape, np.nan)
+    np.log10(x, out=out, where=x > 0)
+    return out
+
+
+def log10_band(value: npt.ArrayLike, se: npt.ArrayLike) -> Array:
+    """``log10([value - 2 SE, value, value + 2 SE])``, the lower end at least value x :data:`LOG_FLOOR`."""
+    value = np.asarray(value, dtype=np.float64)
+    two_se = 2.0 * np.abs(np.asarray(se, dtype=np.float64))
+    lower = np.maximum(value - two_se, value * LOG_FLOOR)
+    return log10_positive(np.stack([lower, value, value + two_se], axis=-1))
+
+
 @dataclass
 class _Batch:
     """Messages of one kind waiting to be sent, with their time stamps."""
 
     t_ns: list[int] = field(default_factory=list)
-    seq: list[int] = field(default_factory=list)
     items: list[Any] = field(default_factory=list)
+
+
+@dataclass
+class _VehicleView:
+    """What the logger knows of a vehicle's layout and structure."""
+
+    axes: tuple[str, ...]
+    sensors: dict[str, int] = field(default_factory=dict)
+    """Sensor -> colour index, in order of appearance."""
+    params: list[str] = field(default_factory=list)
+    mode: str | None = None
+    states: dict[str, str] = field(default_factory=dict)
+    """Sensor -> its structure state as last logged."""
+    gone: dict[str, str] = field(default_factory=dict)
+    """Sensor -> ``gone`` or ``isolated`` after a departure or a fault, until it is used again."""
 
 
 class RerunLogger:
@@ -74,7 +104,7 @@ class RerunLogger:
     ``axes`` optionally names the axes of each vehicle (``{"v1": ["along", "cross"]}``); without
     a name for a vehicle its axes are ``axis0``, ``axis1``, ... Attach sinks with :meth:`save`
     and/or :meth:`connect_grpc` before logging. The dashboard blueprint is sent whenever a new
-    vehicle appears.
+    vehicle, or a new parameter kind of one, appears.
     """
 
     def __init__(
@@ -85,17 +115,17 @@ class RerunLogger:
         axes: Mapping[str, Sequence[str]] | None = None,
         batch_rows: int = 4096,
         max_delay_s: float = 0.25,
+        time_origin: float | None = None,
     ) -> None:
         self.recording = rr.RecordingStream(app_id, recording_id=recording_id)
-        self.skipped = 0  # messages not logged: their time does not fit a nanosecond timestamp
+        self.skipped = 0  # messages not logged: their time does not fit a nanosecond duration
+        self._origin_ns = None if time_origin is None else seconds_to_ns(time_origin)
         self._sinks: list[rr.FileSink | rr.GrpcSink] = []
         self._axis_hint = dict(axes or {})
-        self._axes: dict[str, tuple[str, ...]] = {}
+        self._vehicles: dict[str, _VehicleView] = {}
         self._styled: set[str] = set()
-        self._sensor_colours: dict[tuple[str, str], list[int]] = {}
         self._batches: dict[tuple[Any, ...], _Batch] = {}
         self._buffered = 0
-        self._seq = 0
         self._batch_rows = batch_rows
         self._max_delay_s = max_delay_s
         self._last_send = time.monotonic()
@@ -122,24 +152,52 @@ class RerunLogger:
         self._add(("sample", vehicle, sensor, sample.kind, len(sample.value)), sample.t, sample.value)
 
     def log_estimate(self, estimate: Estimate) -> None:
-        """Position and velocity with their 2-sigma bands, and the predicted error variances.
+        """Position and velocity with their 2-sigma bands, the predicted error variances, the sample's
+        normalised innovation (when the estimate carries it), mode and structure changes.
 
         Estimates of mode ``initializing`` are not drawn: their coordinate is not determined yet and
-        its placeholder variance would flatten every plot."""
-        if estimate.mode == "initializing":
+        its placeholder variance would flatten every plot; their mode is."""
+        vehicle = estimate.vehicle
+        t_ns = self._duration_ns(estimate.t)
+        if t_ns is None:
             return
-        self._add(("estimate", estimate.vehicle, len(estimate.position)), estimate.t, estimate)
+        view = self._view(vehicle, len(estimate.position))
+        self._states(view, vehicle, estimate, t_ns)
+        if estimate.mode == Mode.INITIALIZING:
+            return
+        self._append(("estimate", vehicle, len(estimate.position)), t_ns, estimate)
+        extras = estimate.extras
+        if extras and "innovation" in extras and isinstance(extras.get("innovation_sensor"), str):
+            sensor = extras["innovation_sensor"]
+            self._sensor_index(view, sensor)
+            used = bool(extras.get("innovation_used", True))
+            self._append(("innovation", vehicle, sensor, used, len(estimate.position)), t_ns, extras["innovation"])
 
     def log_truth(self, vehicle: str, truth: Truth) -> None:
         """Simulated ground truth of position and velocity."""
         self._add(("truth", vehicle, len(truth.position)), truth.t, truth)
 
     def log_params(self, report: ParamReport) -> None:
-        """Every reported spectral parameter as value -+ 2 SE (three series, like a band)."""
+        """Every reported spectral parameter as log10 of value -+ 2 SE (three series, like a band)."""
+        view = self._vehicles.get(report.vehicle)
+        if view is not None:
+            names = {name for params in (report.motion, *report.sensors.values()) for name in params}
+            new = sorted(names - set(view.params))
+            if new:
+                view.params += new
+                self._send_blueprint()
         self._add(("params", report.vehicle), report.t, report)
 
     def log_event(self, event: Event) -> None:
         """An event as a text-log line (warning level for losses, faults, alarms and rejections)."""
+        view = self._vehicles.get(event.vehicle)
+        if view is not None and event.sensor is not None:
+            if event.type == EventType.SENSOR_LEFT:
+                view.gone[event.sensor] = "gone"
+            elif event.type == EventType.FAULT:
+                view.gone[event.sensor] = "isolated"
+            elif event.type in (EventType.SENSOR_JOINED, EventType.RECOVERED):
+                view.gone.pop(event.sensor, None)
         self._add(("events", event.vehicle), event.t, event)
 
     def log_outputs(self, outputs: Iterable[Output]) -> None:
@@ -174,19 +232,32 @@ class RerunLogger:
         if self._buffered and time.monotonic() - self._last_send >= self._max_delay_s:
             self._send()
 
-    # buffering ---------------------------------------------------------------------------------
+    # time and buffering --------------------------------------------------------------------------
+
+    def _duration_ns(self, t: float) -> int | None:
+        if not math.isfinite(t) or abs(t) > 1e18:
+            self.skipped += 1
+            return None
+        t_ns = seconds_to_ns(t)
+        if self._origin_ns is None:
+            self._origin_ns = t_ns
+        duration = t_ns - self._origin_ns
+        if abs(duration) > _MAX_DURATION_NS:
+            self.skipped += 1
+            return None
+        return duration
 
     def _add(self, key: tuple[Any, ...], t: float, item: object) -> None:
-        if not -_MAX_TIME_S < t < _MAX_TIME_S:
-            self.skipped += 1
-            return
+        t_ns = self._duration_ns(t)
+        if t_ns is not None:
+            self._append(key, t_ns, item)
+
+    def _append(self, key: tuple[Any, ...], t_ns: int, item: object) -> None:
         batch = self._batches.get(key)
         if batch is None:
             batch = self._batches[key] = _Batch()
-        batch.t_ns.append(seconds_to_ns(t))
-        batch.seq.append(self._seq)
+        batch.t_ns.append(t_ns)
         batch.items.append(item)
-        self._seq += 1
         self._buffered += 1
         if self._buffered >= self._batch_rows:
             self._send()
@@ -197,115 +268,192 @@ class RerunLogger:
         senders = {
             "sample": self._send_samples,
             "estimate": self._send_estimates,
+            "innovation": self._send_innovations,
             "truth": self._send_truth,
             "params": self._send_params,
             "events": self._send_events,
+            "state": self._send_states,
         }
         for key, batch in self._batches.items():
-            t_ns, seq = np.array(batch.t_ns, dtype=np.int64), np.array(batch.seq, dtype=np.int64)
-            senders[key[0]](key[1:], t_ns, seq, batch.items)
+            senders[key[0]](key[1:], np.array(batch.t_ns, dtype=np.int64), batch.items)
         self._batches.clear()
         self._buffered = 0
         self._last_send = time.monotonic()
 
-    def _send_samples(
-        self, key: tuple[Any, ...], t_ns: np.ndarray, seq: np.ndarray, items: list[Any]
-    ) -> None:
-        vehicle, sensor, kind, n_axes = key
-        values = np.array(items, dtype=np.float64)
-        colour = self._sensor_colour(vehicle, sensor)
-        for k, axis in enumerate(self._vehicle_axes(vehicle, n_axes)):
-            path = ent.measurement_path(vehicle, axis, kind, sensor)
-            self._style(path, rr.SeriesPoints, colors=colour, names=sensor, markers="cross", marker_sizes=2.0)
-            self._send_scalars(path, t_ns, seq, values[:, k])
+    # senders ---------------------------------------------------------------------------------------
 
-    def _send_estimates(
-        self, key: tuple[Any, ...], t_ns: np.ndarray, seq: np.ndarray, items: list[Any]
-    ) -> None:
+    def _send_samples(self, key: tuple[Any, ...], t_ns: np.ndarray, items: list[Any]) -> None:
+        vehicle, sensor, kind, n_axes = key
+        view = self._view(vehicle, n_axes)
+        values = np.array(items, dtype=np.float64)
+        colour = styles.colour(styles.SENSORS, self._sensor_index(view, sensor))
+        for k, axis in enumerate(self._axes_of(vehicle, n_axes)):
+            path = ent.measurement_path(vehicle, axis, kind, sensor)
+            self._style(path, rr.SeriesPoints, colors=[colour], names=[sensor], markers=["cross"], marker_sizes=[2.0])
+            self._send_scalars(path, t_ns, values[:, k])
+
+    def _send_estimates(self, key: tuple[Any, ...], t_ns: np.ndarray, items: list[Any]) -> None:
         vehicle, n_axes = key
-        axes = self._vehicle_axes(vehicle, n_axes)
+        axes = self._axes_of(vehicle, n_axes)
+        variances = {}
         for quantity in ent.QUANTITIES:
             centres = np.array([getattr(e, quantity) for e in items], dtype=np.float64)
-            variances = np.array([getattr(e, f"var_{quantity}") for e in items], dtype=np.float64)
-            bands = band(centres, variances)
+            variance = variances[quantity] = np.array([getattr(e, f"var_{quantity}") for e in items], dtype=np.float64)
+            bands = band(centres, variance)
             for k, axis in enumerate(axes):
                 path = ent.estimate_path(vehicle, axis, quantity)
-                self._style(path, rr.SeriesLines, **_ESTIMATE_STYLE)
-                self._send_scalars(path, t_ns, seq, bands[:, k, :])
+                self._style(path, rr.SeriesLines, colors=[styles.BAND, styles.ESTIMATE, styles.BAND],
+                            widths=[1.0, 2.0, 1.0], names=list(ent.BAND_NAMES))
+                self._send_scalars(path, t_ns, bands[:, k, :])
                 var_path = ent.variance_path(vehicle, axis, quantity)
-                self._style(var_path, rr.SeriesLines, names=f"{quantity} variance")
-                self._send_scalars(var_path, t_ns, seq, variances[:, k])
+                unit = "m²" if quantity == "position" else "m²/s²"
+                self._style(var_path, rr.SeriesLines, colors=[styles.VARIANCE[quantity]], widths=[1.5],
+                            names=[f"{axis} {quantity} [log10 {unit}]"])
+                self._send_scalars(var_path, t_ns, log10_positive(variance[:, k]))
+        path = ent.fleet_sigma_path(vehicle)
+        index = sorted(self._vehicles).index(vehicle)
+        self._style(path, rr.SeriesLines, colors=[styles.colour(styles.VEHICLES, index)], widths=[1.5],
+                    names=[vehicle])
+        self._send_scalars(path, t_ns, 0.5 * log10_positive(variances["position"].max(axis=1)))
 
-    def _send_truth(self, key: tuple[Any, ...], t_ns: np.ndarray, seq: np.ndarray, items: list[Any]) -> None:
+    def _send_innovations(self, key: tuple[Any, ...], t_ns: np.ndarray, items: list[Any]) -> None:
+        vehicle, sensor, used, n_axes = key
+        view = self._view(vehicle, n_axes)
+        values = np.array([[np.nan if x is None else x for x in item] for item in items], dtype=np.float64)
+        colour = styles.colour(styles.SENSORS, self._sensor_index(view, sensor))
+        ends = t_ns[[0, -1]]
+        for k, axis in enumerate(self._axes_of(vehicle, n_axes)):
+            name = sensor if used else f"{sensor}_left_out"
+            path = ent.innovation_path(vehicle, axis, name)
+            self._style(path, rr.SeriesPoints, colors=[colour], names=[name if used else f"{sensor} (left out)"],
+                        markers=["circle" if used else "cross"], marker_sizes=[1.5 if used else 3.0])
+            self._send_scalars(path, t_ns, values[:, k])
+            guide = ent.innovation_path(vehicle, axis, "bounds")
+            self._style(guide, rr.SeriesLines, colors=[styles.GUIDE, styles.GUIDE], widths=[1.0, 1.0],
+                        names=["-2", "+2"])
+            self._send_scalars(guide, ends, np.array([[-2.0, 2.0], [-2.0, 2.0]]))
+
+    def _send_truth(self, key: tuple[Any, ...], t_ns: np.ndarray, items: list[Any]) -> None:
         vehicle, n_axes = key
-        axes = self._vehicle_axes(vehicle, n_axes)
+        axes = self._axes_of(vehicle, n_axes)
         for quantity in ent.QUANTITIES:
             values = np.array([getattr(truth, quantity) for truth in items], dtype=np.float64)
             for k, axis in enumerate(axes):
                 path = ent.truth_path(vehicle, axis, quantity)
-                self._style(path, rr.SeriesLines, **_TRUTH_STYLE)
-                self._send_scalars(path, t_ns, seq, values[:, k])
+                self._style(path, rr.SeriesLines, colors=[styles.TRUTH], names=["truth"], widths=[1.0])
+                self._send_scalars(path, t_ns, values[:, k])
 
-    def _send_params(self, key: tuple[Any, ...], t_ns: np.ndarray, seq: np.ndarray, items: list[Any]) -> None:
+    def _send_params(self, key: tuple[Any, ...], t_ns: np.ndarray, items: list[Any]) -> None:
         (vehicle,) = key
-        series: dict[tuple[str, str], tuple[list[int], list[tuple[float, float]]]] = {}
+        view = self._vehicles.get(vehicle)
+        axes = view.axes if view is not None else ()
+        series: dict[tuple[str, str, str | None], tuple[list[int], list[tuple[float, float]]]] = {}
         for row, report in enumerate(items):
             for owner, params in {"motion": report.motion, **report.sensors}.items():
                 for name, param in params.items():
-                    rows, values = series.setdefault((owner, name), ([], []))
-                    rows.append(row)
-                    values.append((param.value, param.se))
-        for (owner, name), (rows, values) in series.items():
-            path = ent.params_path(vehicle, owner, name)
-            self._style(path, rr.SeriesLines, names=(f"{name} - 2 SE", name, f"{name} + 2 SE"))
+                    for axis, value, se in _per_axis(param.value, param.se, axes):
+                        rows, values = series.setdefault((name, owner, axis), ([], []))
+                        rows.append(row)
+                        values.append((value, se))
+        for (name, owner, axis), (rows, values) in series.items():
+            path = ent.params_path(vehicle, name, owner, axis)
+            label = owner if axis is None else f"{owner} {axis}"
+            index = 0 if owner == "motion" or view is None else 1 + self._sensor_index(view, owner)
+            line = styles.ESTIMATE if index == 0 else styles.colour(styles.SENSORS, index - 1)
+            light = styles.light(line)
+            self._style(path, rr.SeriesLines, colors=[light, line, light], widths=[1.0, 2.0, 1.0],
+                        names=[f"{label} - 2 SE", label, f"{label} + 2 SE"])
             value, se = np.array(values, dtype=np.float64).T
-            self._send_scalars(path, t_ns[rows], seq[rows], band(value, se**2))
+            self._send_scalars(path, t_ns[rows], log10_band(value, se))
 
-    def _send_events(self, key: tuple[Any, ...], t_ns: np.ndarray, seq: np.ndarray, items: list[Any]) -> None:
+    def _send_events(self, key: tuple[Any, ...], t_ns: np.ndarray, items: list[Any]) -> None:
         (vehicle,) = key
         texts, levels = [], []
         for event in items:
             head = f"{event.type} {event.sensor}" if event.sensor else event.type
-            texts.append(f"{head}: {event.detail}" if event.detail else head)
-            levels.append(
-                str(rr.TextLogLevel.WARN if event.type in _WARNING_EVENTS else rr.TextLogLevel.INFO)
-            )
+            code = f" [{event.code}]" if event.code else ""
+            texts.append(f"{head}{code}: {event.detail}" if event.detail else head + code)
+            levels.append(str(rr.TextLogLevel.WARN if event.type in _WARNING_EVENTS else rr.TextLogLevel.INFO))
         columns = rr.TextLog.columns(text=texts, level=levels)
-        self.recording.send_columns(ent.events_path(vehicle), indexes=_indexes(t_ns, seq), columns=columns)
+        self.recording.send_columns(ent.events_path(vehicle), indexes=_indexes(t_ns), columns=columns)
 
-    def _send_scalars(self, path: str, t_ns: np.ndarray, seq: np.ndarray, values: np.ndarray) -> None:
-        columns = rr.Scalars.columns(scalars=values)
-        self.recording.send_columns(path, indexes=_indexes(t_ns, seq), columns=columns)
+    def _send_states(self, key: tuple[Any, ...], t_ns: np.ndarray, items: list[Any]) -> None:
+        (path,) = key
+        self.recording.send_columns(path, indexes=_indexes(t_ns), columns=rr.StateChange.columns(state=items))
 
-    # layout ------------------------------------------------------------------------------------
+    def _send_scalars(self, path: str, t_ns: np.ndarray, values: np.ndarray) -> None:
+        self.recording.send_columns(path, indexes=_indexes(t_ns), columns=rr.Scalars.columns(scalars=values))
 
-    def _vehicle_axes(self, vehicle: str, count: int) -> tuple[str, ...]:
-        axes = self._axes.get(vehicle)
-        if axes is None or len(axes) != count:
-            axes = ent.axis_names(count, self._axis_hint.get(vehicle))
-            self._axes[vehicle] = axes
-            blueprint = build_blueprint(sorted(self._axes), self._axes)
-            self.recording.send_blueprint(blueprint, make_active=True, make_default=True)
-        return axes
+    # structure and layout --------------------------------------------------------------------------
 
-    def _style(
-        self, path: str, archetype: type[rr.SeriesLines] | type[rr.SeriesPoints], **style: Any
-    ) -> None:
+    def _states(self, view: _VehicleView, vehicle: str, estimate: Estimate, t_ns: int) -> None:
+        """Queue the mode and structure states that changed with this estimate."""
+        if estimate.mode != view.mode:
+            view.mode = estimate.mode
+            for path in (ent.mode_path(vehicle), ent.fleet_mode_path(vehicle)):
+                self._style_states(path, [str(m) for m in styles.MODE_COLOURS], list(styles.MODE_COLOURS.values()))
+                self._append(("state", path), t_ns, str(estimate.mode))
+        in_use = set(estimate.sensors)
+        for sensor in estimate.sensors:
+            self._sensor_index(view, sensor)
+        for sensor in view.sensors:
+            state = "in use" if sensor in in_use else view.gone.get(sensor, "not used")
+            if sensor in in_use:
+                view.gone.pop(sensor, None)
+            if view.states.get(sensor) != state:
+                view.states[sensor] = state
+                path = ent.structure_path(vehicle, sensor)
+                self._style_states(path, list(styles.STRUCTURE_STATES), list(styles.STRUCTURE_COLOURS))
+                self._append(("state", path), t_ns, state)
+
+    def _view(self, vehicle: str, n_axes: int) -> _VehicleView:
+        view = self._vehicles.get(vehicle)
+        if view is None or len(view.axes) != n_axes:
+            axes = ent.axis_names(n_axes, self._axis_hint.get(vehicle))
+            view = self._vehicles[vehicle] = _VehicleView(axes, params=list(DEFAULT_PARAMS))
+            self._send_blueprint()
+        return view
+
+    def _axes_of(self, vehicle: str, n_axes: int) -> tuple[str, ...]:
+        return self._view(vehicle, n_axes).axes
+
+    def _sensor_index(self, view: _VehicleView, sensor: str) -> int:
+        index = view.sensors.get(sensor)
+        if index is None:
+            index = view.sensors[sensor] = len(view.sensors)
+        return index
+
+    def _send_blueprint(self) -> None:
+        vehicles = sorted(self._vehicles)
+        blueprint = build_blueprint(vehicles, {v: self._vehicles[v].axes for v in vehicles},
+                                    {v: self._vehicles[v].params for v in vehicles})
+        self.recording.send_blueprint(blueprint, make_active=True, make_default=True)
+
+    def _style(self, path: str, archetype: type[rr.SeriesLines] | type[rr.SeriesPoints], **style: Any) -> None:
         """Log the series style of ``path`` once, when the entity first appears (built only then)."""
         if path not in self._styled:
             self._styled.add(path)
             self.recording.log(path, archetype(**style), static=True)
 
-    def _sensor_colour(self, vehicle: str, sensor: str) -> list[int]:
-        key = (vehicle, sensor)
-        if key not in self._sensor_colours:
-            used = sum(1 for v, _ in self._sensor_colours if v == vehicle)
-            self._sensor_colours[key] = list(_MEASUREMENT_COLOURS[used % len(_MEASUREMENT_COLOURS)])
-        return self._sensor_colours[key]
+    def _style_states(self, path: str, values: list[str], colours: list[int]) -> None:
+        if path not in self._styled:
+            self._styled.add(path)
+            colors = np.array(colours, dtype=np.uint32)
+            self.recording.log(path, rr.StateConfiguration(values=values, labels=values, colors=colors), static=True)
 
 
-def _indexes(t_ns: np.ndarray, seq: np.ndarray) -> list[rr.TimeColumn]:
-    return [
-        rr.TimeColumn("sensor_time", timestamp=t_ns.astype("datetime64[ns]")),
-        rr.TimeColumn("seq", sequence=seq),
-    ]
+def _per_axis(value: float | tuple[float, ...], se: float | tuple[float, ...],
+              axes: Sequence[str]) -> list[tuple[str | None, float, float]]:
+    """A parameter's (axis, value, se) triples: one with axis None when every axis has the same value."""
+    if not isinstance(value, tuple) and not isinstance(se, tuple):
+        return [(None, float(value), float(se))]
+    values = value if isinstance(value, tuple) else (value,) * len(se)  # type: ignore[arg-type]
+    ses = se if isinstance(se, tuple) else (se,) * len(values)
+    if len(set(values)) == 1 and len(set(ses)) == 1:
+        return [(None, float(values[0]), float(ses[0]))]
+    names = ent.axis_names(len(values), axes or None)
+    return [(names[k], float(v), float(s)) for k, (v, s) in enumerate(zip(values, ses, strict=False))]
+
+
+def _indexes(t_ns: np.ndarray) -> list[rr.TimeColumn]:
+    return [rr.TimeColumn(ent.TIMELINE, duration=t_ns.astype("timedelta64[ns]"))]

@@ -1,48 +1,73 @@
 """The estimator as a Zenoh service: the hub every sensor publisher and tool connects to.
 
-:class:`Daemon` runs a router session on one loopback endpoint and hands everything it receives to
-the one ingest (:class:`~adaptnav.wire.ingest.Ingest`) that offline replay uses too:
+:class:`Daemon` runs a router session and hands everything it receives to the one ingest
+(:class:`~adaptnav.wire.ingest.Ingest`) that offline replay uses too. For each vehicle chunk
+``V`` of its partition (``vehicles``, default ``*``: the whole fleet) it
 
-* subscribes ``<prefix>/*/sensor/*`` and ``<prefix>/*/command``;
-* follows the liveliness tokens ``<prefix>/*/alive/*`` (with history, so sensors that were up
+* subscribes ``<prefix>/V/sensor/*`` and the command keys (default ``<prefix>/V/command``);
+* follows the liveliness tokens ``<prefix>/V/alive/*`` (with history, so sensors that were up
   before the daemon count too) and tells the engine when a sensor appears or disappears;
-* publishes every output on ``<prefix>/<vehicle>/estimate|params|event`` (congestion control
-  BLOCK, encoding ``application/json``);
-* answers queries on ``<prefix>/*/state`` with the engine's current state of each vehicle.
+* answers queries on ``<prefix>/V/state`` with the engine's current state of each vehicle;
+
+and it publishes every output on ``<prefix>/<vehicle>/estimate|params|event`` (congestion control
+BLOCK, encoding ``application/json``). Its own liveliness token is ``<prefix>/_daemon/<name>``;
+every ``health_interval_s`` it logs a health summary and publishes it on
+``<prefix>/_daemon/<name>/health`` (also a queryable). Several daemons share a fleet by giving
+each a partition (e.g. ``east-$*`` and ``west-$*``) and linking their routers (``connect``).
 
 Zenoh runs callbacks of different subscribers concurrently on several threads, so the callbacks
-only stamp the receive time and push into ONE bounded queue; ONE worker thread drains it and is
-the only code that touches the ingest and its engine, the Rerun logger and the recorder (DESIGN
-principle 7). A full queue blocks the callbacks, which, with BLOCK congestion control, slows the
-publishers instead of losing data. A bad payload or key becomes an ``input_rejected`` event; an
-unexpected error while handling one message is logged and counted, and the worker carries on.
-Publishers are declared per output key of a known vehicle and released with it when it is idle.
+only stamp the receive time and put into ONE bounded :class:`~adaptnav.io.zenoh.inbox.Inbox`
+(no parsing, no estimation on Zenoh's threads); ONE worker thread takes everything waiting at once
+and is the only code that touches the ingest and its engine, the Rerun logger, the recorder and the
+snapshot store (DESIGN principle 7). Because samples and queries go through the same queue, a
+``state`` query answered by the worker comes after every sample that reached the daemon before it
+(a client can use one as a barrier). A Zenoh FIFO channel with a feeder thread was measured too: it
+costs the same CPU per sample and loses that order. Runs of
+inputs go through :meth:`Ingest.receive_many` (parse all, feed all, encode all). A full inbox
+blocks the callbacks, which, with BLOCK congestion control, slows the publishers instead of losing
+data. A bad payload or key becomes an ``input_rejected`` event; an unexpected error while handling
+one message is logged and counted, and the worker carries on. Publishers are declared per output
+key of a known vehicle and released with it when it is idle.
+
+With a :class:`~adaptnav.io.statestore.SnapshotStore`, the daemon resumes at start from the
+snapshot of its name (:meth:`Engine.restore`), snapshots every ``snapshot_interval_s`` and once
+more when it stops.
 """
 
 from __future__ import annotations
 
 import json
 import logging
-import queue
 import threading
 import time
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING, Any
 
 import zenoh
 
 from adaptnav.engine import Engine
 from adaptnav.io.mcap.recording import RecordingWriter, seconds_to_ns
-from adaptnav.io.rerun.log import RerunLogger
-from adaptnav.io.zenoh.config import check_loopback_endpoint, open_session, router_config
+from adaptnav.io.statestore import FORMAT, VERSION, BackgroundWriter, SnapshotStore, config_digest, encode
+from adaptnav.io.zenoh.config import LINK_LEASE_MS, open_session, router_settings
+from adaptnav.io.zenoh.health import HealthMonitor, health_line
+from adaptnav.io.zenoh.inbox import Inbox
+from adaptnav.io.zenoh.loss import SeqTracker
+from adaptnav.io.zenoh.partition import daemon_name, service_key, vehicle_chunks
+from adaptnav.io.zenoh.security import SecuritySettings, access_control, daemon_zenoh_id
 from adaptnav.types import Estimate, SensorSample
 from adaptnav.wire.ingest import Ingest, Published
 from adaptnav.wire.keys import parse_topic, topic
 from adaptnav.wire.parse import parse_sample
 
+if TYPE_CHECKING:  # rerun is imported only by who logs to it (it takes half a second to import)
+    from adaptnav.io.rerun.log import RerunLogger
+
 log = logging.getLogger(__name__)
 
 _IDLE_POLL_S = 0.1
 _MAX_MCAP_S = (2**63 - 1) / 1e9
+_NS = 1_000_000_000
 
 
 def _mcap_time_ns(t: float | None, fallback_ns: int) -> int:
@@ -65,6 +90,11 @@ class _Liveliness:
     alive: bool
 
 
+@dataclass(frozen=True, slots=True)
+class _HealthQuery:
+    query: zenoh.Query
+
+
 _STOP = object()
 
 
@@ -78,42 +108,87 @@ class DaemonStats:
     errors: int = 0
     unroutable: int = 0
     """Outputs whose key Zenoh refused (an event of a vehicle whose name is not a valid key chunk)."""
+    snapshots: int = 0
+    resumed_vehicles: int = 0
+    """Vehicles restored from the snapshot at start."""
+
+
+@dataclass(frozen=True)
+class DaemonOptions:
+    """How one daemon runs besides its engine and listen endpoints (see the module docstring)."""
+
+    connect: tuple[str, ...] = ()
+    """Other routers (daemons of the same fleet) to link to."""
+    vehicles: tuple[str, ...] = ("*",)
+    """The partition: key-expression chunks of the vehicles this daemon serves."""
+    security: SecuritySettings | None = None
+    name: str | None = None
+    """Unique per daemon of a fleet; by default derived from the prefix and the partition."""
+    command_keys: tuple[str, ...] | None = None
+    """Key expressions whose commands are taken (default ``<prefix>/V/command`` per chunk ``V``)."""
+    batch_max: int = 64
+    """Inputs taken per round: the ingest is quickest on batches of about 64 (512 is a third slower),
+    and a batch's first estimate waits for the whole batch."""
+    health_interval_s: float | None = 10.0
+    snapshots: SnapshotStore | None = None
+    snapshot_interval_s: float = 5.0
+    lease_ms: int = LINK_LEASE_MS
 
 
 class Daemon:
-    """Serve ``engine`` on Zenoh: a router listening on ``listen`` (``tcp/127.0.0.1:PORT``).
+    """Serve ``engine`` on Zenoh: a router listening on ``listen`` (``tcp/127.0.0.1:PORT`` by default).
 
     ``rerun`` (a :class:`RerunLogger`) and ``recorder`` (a ``RecordingWriter``) are optional and
     stay owned by the caller, who closes them after :meth:`stop`. Use as a context manager or
     call :meth:`start` and :meth:`stop`; always stop it: while a Zenoh entity with a Python
     callback is declared, zenoh-python keeps a non-daemon thread alive and the interpreter waits
     for it at exit. ``idle_release_s``: vehicles with no input for that long are released, with
-    their publishers.
+    their publishers. ``queue_size`` bounds the inbox.
     """
 
     def __init__(
         self,
         engine: Engine,
-        listen: str,
+        listen: str | Sequence[str],
         prefix: str = "adaptnav",
         rerun: RerunLogger | None = None,
         recorder: RecordingWriter | None = None,
         queue_size: int = 10_000,
         idle_release_s: float | None = None,
+        options: DaemonOptions | None = None,
     ) -> None:
-        self.listen = check_loopback_endpoint(listen)
+        self.options = options = options or DaemonOptions()
+        self.listen = (listen,) if isinstance(listen, str) else tuple(listen)
+        self.chunks = vehicle_chunks(prefix, options.vehicles)
+        self.name = options.name or daemon_name(prefix, self.chunks)
+        self.zenoh_settings = router_settings(
+            self.listen, options.connect, options.security, zenoh_id=daemon_zenoh_id(self.name),
+            access_control=access_control(prefix, options.security, options.command_keys or ()),
+            lease_ms=options.lease_ms)
+        """The router's Zenoh configuration, as plain data (``zenoh.Config.from_json5`` of its JSON)."""
+        self._zenoh_config = zenoh.Config.from_json5(json.dumps(self.zenoh_settings))
         self.ingest = Ingest(prefix=prefix, engine=engine, idle_release_s=idle_release_s)
         self.engine = engine
         self.prefix = prefix
         self.rerun = rerun
         self.recorder = recorder
         self.stats = DaemonStats()
-        self._queue: queue.Queue[object] = queue.Queue(maxsize=queue_size)
+        self.seq = SeqTracker()
+        self.last_health: dict[str, Any] | None = None
+        self._inbox: Inbox[object] = Inbox(queue_size)
+        self._health = HealthMonitor(time.time_ns())
         self._session: zenoh.Session | None = None
-        self._declared: list[zenoh.Subscriber | zenoh.Queryable] = []
+        self._declared: list[Any] = []
         self._publishers: dict[str, zenoh.Publisher] = {}
+        self._health_publisher: zenoh.Publisher | None = None
         self._worker: threading.Thread | None = None
         self._next_idle_check = 0.0
+        self._next_health = 0.0
+        self._next_snapshot = 0.0
+        self._started_s = time.time()
+        self._writer = None if options.snapshots is None else BackgroundWriter(options.snapshots)
+        self.snapshot_pause_s = 0.0
+        """How long the worker spent on the last snapshot (taking it and encoding it)."""
 
     def __enter__(self) -> Daemon:
         self.start()
@@ -122,95 +197,139 @@ class Daemon:
     def __exit__(self, *_exc: object) -> None:
         self.stop()
 
+    @property
+    def queue_depth(self) -> int:
+        return len(self._inbox)
+
     # lifecycle -----------------------------------------------------------------------------------
 
     def start(self) -> None:
-        """Open the router session, start the worker, then declare subscribers and the queryable."""
+        """Resume from the snapshot, open the router, start the worker, then declare everything."""
         if self._session is not None:
             raise RuntimeError("daemon already started")
-        self._session = session = open_session(router_config(self.listen))
+        self._resume()
+        self._session = session = open_session(self._zenoh_config)
+        now = time.monotonic()
+        if self.options.health_interval_s is not None:
+            self._next_health = now + self.options.health_interval_s
+        self._next_snapshot = now + self.options.snapshot_interval_s
         self._worker = threading.Thread(target=self._run_worker, name="adaptnav-worker", daemon=True)
         self._worker.start()
-        prefix, liveliness = self.prefix, session.liveliness()
+        prefix, liveliness, put = self.prefix, session.liveliness(), self._inbox.put
+        commands = self.options.command_keys or tuple(f"{prefix}/{c}/command" for c in self.chunks)
         try:
-            self._declared = [
-                session.declare_subscriber(f"{prefix}/*/sensor/*", self._on_input),
-                session.declare_subscriber(f"{prefix}/*/command", self._on_input),
-                liveliness.declare_subscriber(f"{prefix}/*/alive/*", self._on_liveliness, history=True),
-                session.declare_queryable(f"{prefix}/*/state", self._queue.put),
-            ]
+            for chunk in self.chunks:
+                self._declared.append(session.declare_subscriber(f"{prefix}/{chunk}/sensor/*", self._on_input))
+                self._declared.append(liveliness.declare_subscriber(f"{prefix}/{chunk}/alive/*",
+                                                                    self._on_liveliness, history=True))
+                self._declared.append(session.declare_queryable(f"{prefix}/{chunk}/state", put))
+            for key in commands:
+                self._declared.append(session.declare_subscriber(key, self._on_input))
+            health = service_key(prefix, self.name, "health")
+            self._declared.append(session.declare_queryable(health, lambda q: put(_HealthQuery(q))))
+            self._health_publisher = session.declare_publisher(
+                health, encoding=zenoh.Encoding.APPLICATION_JSON, congestion_control=zenoh.CongestionControl.DROP)
+            self._declared.append(liveliness.declare_token(service_key(prefix, self.name)))
         except BaseException:
             self.stop()
             raise
+        log.info("daemon %s serving %s on %s", self.name, ", ".join(f"{prefix}/{c}" for c in self.chunks),
+                 ", ".join(self.listen))
 
     def stop(self) -> None:
-        """Stop taking input, let the worker finish what is queued, flush the logger, close Zenoh."""
+        """Stop taking input, let the worker finish what is queued, snapshot, flush, close Zenoh."""
         if self._session is None:
             return
         try:
             for entity in self._declared:
                 entity.undeclare()
             self._declared = []
-            self._queue.put(_STOP)
+            self._inbox.put(_STOP)
             assert self._worker is not None
             self._worker.join()
             self._worker = None
+            if self._writer is not None:
+                self._writer.wait()
+            self._snapshot(background=False)
             if self.rerun is not None:
                 self.rerun.flush()
         finally:
             self._publishers.clear()
+            self._health_publisher = None
             self._session.close()  # also undeclares whatever is left
             self._session = None
 
     # callbacks (Zenoh threads): stamp and enqueue, nothing else -----------------------------------
 
     def _on_input(self, sample: zenoh.Sample) -> None:
-        self._queue.put(_Input(str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
+        self._inbox.put(_Input(str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
 
     def _on_liveliness(self, sample: zenoh.Sample) -> None:
-        self._queue.put(_Liveliness(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT))
+        self._inbox.put(_Liveliness(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT))
 
     # worker --------------------------------------------------------------------------------------
 
     def _run_worker(self) -> None:
         while True:
-            try:
-                item = self._queue.get(timeout=_IDLE_POLL_S)
-            except queue.Empty:
-                if self.rerun is not None:
-                    self.rerun.maybe_send()
-                self._release_idle()
-                continue
-            if item is _STOP:
+            batch = self._inbox.take(self.options.batch_max, _IDLE_POLL_S)
+            stop = False
+            run: list[_Input] = []
+            for item in batch:
+                if type(item) is _Input:
+                    run.append(item)
+                    continue
+                if run:
+                    self._guarded(self._handle_inputs, run)
+                    run = []
+                if item is _STOP:
+                    stop = True
+                    break
+                self._guarded(self._handle, item)
+            if run:
+                self._guarded(self._handle_inputs, run)
+            if stop:
                 return
-            try:
-                self._handle(item)
-            except Exception:
-                self.stats.errors += 1
-                log.exception("error while handling %r", item)
+            self._guarded(self._periodic)
+
+    def _guarded(self, handler: Any, *args: Any) -> None:
+        try:
+            handler(*args)
+        except Exception:
+            self.stats.errors += 1
+            log.exception("error in %s", getattr(handler, "__name__", handler))
 
     def _handle(self, item: object) -> None:
-        if isinstance(item, _Input):
-            self._handle_input(item)
-        elif isinstance(item, _Liveliness):
+        if isinstance(item, _Liveliness):
             self._publish(self.ingest.liveliness(item.key, item.alive, time.time_ns()))
         elif isinstance(item, zenoh.Query):
             self._handle_query(item)
+        elif isinstance(item, _HealthQuery):
+            self._reply_health(item.query)
         else:
             raise TypeError(f"unexpected queue item {item!r}")
 
-    def _handle_input(self, item: _Input) -> None:
-        self.stats.inputs += 1
-        published = self.ingest.receive(item.key, item.data, item.receive_ns)
-        if self.rerun is not None and any(isinstance(p.output, Estimate) for p in published):
-            parts = parse_topic(item.key)
-            sample = parse_sample(item.data)
-            if parts is not None and parts.sensor is not None and isinstance(sample, SensorSample):
-                self.rerun.log_sample(parts.vehicle, parts.sensor, sample)
-        self._publish(published)
-        if self.recorder is not None:
-            t = published[0].output.t if published else None
-            self.recorder.write(item.key, item.data, item.receive_ns, _mcap_time_ns(t, item.receive_ns))
+    def _handle_inputs(self, run: list[_Input]) -> None:
+        self.stats.inputs += len(run)
+        results = self.ingest.receive_many([(i.key, i.data, i.receive_ns) for i in run])
+        for item, published in zip(run, results, strict=True):
+            if "/sensor/" in item.key:
+                gap = self.seq.see(item.key, item.data)
+                if gap is not None:
+                    log.warning("%d samples lost on %s (seq %d to %d)", gap.lost, gap.key, gap.after, gap.before)
+            if self.rerun is not None and any(type(p.output) is Estimate for p in published):
+                self._log_sample(item)
+            self._publish(published)
+            if self.recorder is not None:
+                t = published[0].output.t if published else None
+                self.recorder.write(item.key, item.data, item.receive_ns, _mcap_time_ns(t, item.receive_ns))
+            self._health.processed(item.receive_ns, time.time_ns(), len(published))
+
+    def _log_sample(self, item: _Input) -> None:
+        parts = parse_topic(item.key)
+        sample = parse_sample(item.data)
+        if parts is not None and parts.sensor is not None and isinstance(sample, SensorSample):
+            assert self.rerun is not None
+            self.rerun.log_sample(parts.vehicle, parts.sensor, sample)
 
     def _handle_query(self, query: zenoh.Query) -> None:
         """Reply with the state of each vehicle the query names.
@@ -226,8 +345,18 @@ class Daemon:
             for vehicle in vehicles:
                 key = zenoh.KeyExpr(topic(self.prefix, vehicle, "state"))
                 if key.intersects(query.key_expr):
-                    state = json.dumps(self.engine.state(vehicle), allow_nan=False)
+                    state = json.dumps({**self.engine.state(vehicle), "daemon": self.name}, allow_nan=False)
                     query.reply(key, state, encoding=zenoh.Encoding.APPLICATION_JSON)
+        finally:
+            query.drop()
+
+    def _reply_health(self, query: zenoh.Query) -> None:
+        self.stats.queries += 1
+        try:
+            # the rates and latency of the last full window, the counts as they are now
+            record = {**(self.last_health or self._health_record(peek=True)), **self.counters()}
+            query.reply(service_key(self.prefix, self.name, "health"), json.dumps(record),
+                        encoding=zenoh.Encoding.APPLICATION_JSON)
         finally:
             query.drop()
 
@@ -262,9 +391,24 @@ class Daemon:
             self._publishers[key] = publisher
         return publisher
 
-    def _release_idle(self) -> None:
-        """Release idle vehicles and undeclare their publishers (checked about once a second)."""
+    # periodic duties (worker) ----------------------------------------------------------------------
+
+    def _periodic(self) -> None:
         now = time.monotonic()
+        if self.rerun is not None:
+            self.rerun.maybe_send()
+        if self.recorder is not None:
+            self.recorder.tick()
+        self._release_idle(now)
+        if self.options.health_interval_s is not None and now >= self._next_health:
+            self._next_health = now + self.options.health_interval_s
+            self._publish_health()
+        if now >= self._next_snapshot:
+            self._next_snapshot = now + self.options.snapshot_interval_s
+            self._snapshot()
+
+    def _release_idle(self, now: float) -> None:
+        """Release idle vehicles and undeclare their publishers (checked about once a second)."""
         if now < self._next_idle_check:
             return
         self._next_idle_check = now + 1.0
@@ -273,3 +417,88 @@ class Daemon:
                 publisher = self._publishers.pop(topic(self.prefix, vehicle, kind), None)
                 if publisher is not None:
                     publisher.undeclare()
+
+    def counters(self) -> dict[str, Any]:
+        """The running counts a health record carries (bounded: keyed by reason code)."""
+        inbox, engine, store = self._inbox.stats, self.engine.counters, self.options.snapshots
+        return {
+            "daemon": self.name,
+            "uptime_s": round(time.time() - self._started_s, 1),
+            "vehicles": len(self.engine.vehicles),
+            "inputs": self.stats.inputs,
+            "outputs": self.stats.outputs,
+            "accepted": engine.accepted,
+            "rejected": engine.rejected,
+            "rejected_by_code": {str(code): n for code, n in sorted(engine.by_code.items())},
+            "lost_samples": self.seq.lost,
+            "errors": self.stats.errors,
+            "unroutable": self.stats.unroutable,
+            "queue_depth": len(self._inbox),
+            "queue_max": inbox.max_depth,
+            "queue_capacity": self._inbox.capacity,
+            "queue_blocked": inbox.blocked,
+            "queue_blocked_s": round(inbox.blocked_s, 3),
+            "snapshots": self.stats.snapshots,
+            "snapshot_pause_ms": round(1e3 * self.snapshot_pause_s, 1),
+            "snapshot_age_s": None if store is None or store.last_write_s is None
+            else round(time.time() - store.last_write_s, 1),
+        }
+
+    def _health_record(self, peek: bool = False) -> dict[str, Any]:
+        if peek:
+            return {"window_s": 0.0, "input_rate": 0.0, "output_rate": 0.0, "latency_ms": None, **self.counters()}
+        return self._health.summary(time.time_ns(), self.counters())
+
+    def _publish_health(self) -> None:
+        record = self.last_health = self._health_record()
+        log.info(health_line(record), extra={"health": record})
+        if self._health_publisher is not None:
+            self._health_publisher.put(json.dumps(record))
+
+    # snapshots -------------------------------------------------------------------------------------
+
+    def _identity(self) -> dict[str, Any]:
+        return {"name": self.name, "prefix": self.prefix, "vehicles": list(self.chunks),
+                "config_digest": config_digest(self.engine.config.model_dump_json())}
+
+    def _snapshot(self, background: bool = True) -> None:
+        """Take the engine's snapshot and encode it here (the worker owns the engine), write it on the
+        background writer's thread (or here, at stop)."""
+        store = self.options.snapshots
+        if store is None or self._writer is None:
+            return
+        started = time.perf_counter()
+        envelope = {"format": FORMAT, "version": VERSION, **self._identity(), "written_unix": time.time(),
+                    "stats": asdict(self.stats), "engine": self.engine.snapshot()}
+        data = encode(envelope)
+        self.snapshot_pause_s = time.perf_counter() - started
+        if background:
+            if self._writer.submit(data):
+                self.stats.snapshots += 1
+        elif store.write(data):
+            self.stats.snapshots += 1
+
+    def _resume(self) -> None:
+        """Restore the engine from this daemon's snapshot, if there is one that fits."""
+        store = self.options.snapshots
+        envelope = None if store is None else store.load()
+        if envelope is None:
+            return
+        assert store is not None
+        identity = self._identity()
+        mismatch = [k for k, v in identity.items() if envelope.get(k) != v]
+        if mismatch:
+            store.reject(f"taken with another {', '.join(mismatch)}")
+            return
+        try:  # on a scratch engine first: a snapshot that fails half-way leaves nothing behind
+            Engine(self.engine.config).restore(envelope["engine"])
+        except (ValueError, KeyError, TypeError, IndexError, AttributeError) as exc:
+            store.reject(f"does not restore ({type(exc).__name__}: {exc})")
+            return
+        self.engine.restore(envelope["engine"])
+        now_ns = time.time_ns()
+        for vehicle in self.engine.vehicles:  # idle release counts from the restart
+            self.ingest._last_seen[self.prefix, vehicle] = now_ns
+        self.stats.resumed_vehicles = len(self.engine.vehicles)
+        age = time.time() - float(envelope.get("written_unix", time.time()))
+        log.info("resumed %d vehicles from %s, written %.1f s ago", len(self.engine.vehicles), store.path, age)
