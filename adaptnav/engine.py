@@ -234,11 +234,15 @@ class Engine:
         v = self.vehicles.get(vehicle)
         return {"vehicle": vehicle, "known": False} if v is None else {"known": True, **v.state()}
 
-    def snapshot(self) -> dict:
-        """Plain data of every vehicle and the counters; :meth:`restore` resumes from it exactly."""
+    def snapshot(self, history: bool = True) -> dict:
+        """Plain data of every vehicle and the counters; :meth:`restore` resumes from it exactly.
+
+        Without ``history`` the snapshot leaves out the samples each vehicle keeps to go back to (most
+        of its size): the restored engine then takes a sample older than the snapshot at the current
+        time, and its tuner misses the samples that were not final yet; all else is exact."""
         return {
             "version": ENGINE_SNAPSHOT_VERSION,
-            "vehicles": {name: snapshot_vehicle(v) for name, v in self.vehicles.items()},
+            "vehicles": {name: snapshot_vehicle(v, history) for name, v in self.vehicles.items()},
             "clock": {name: list(c) for name, c in self._clock.items()},
             "jumps": {name: list(j) for name, j in self._jumps.items()},
             "pending": [[v, s, on, alive] for (v, s), (on, alive) in self._pending.items()],

@@ -130,6 +130,11 @@ def _entry_to_data(e: Entry) -> dict:
         marks, timing, policy_mark = e.mark
         data["mark"] = {"filters": [_mark_to_data(m) for m in marks], "timing": list(timing),
                         "policy": policy_mark}
+    if e.full is not None:
+        marks, timings, policy_marks = e.full
+        data["full"] = {"filters": [_mark_to_data(m) for m in marks],
+                        "timings": {name: list(timing) for name, timing in timings.items()},
+                        "policies": policy_marks}
     if e.result is not None:
         results, used = e.result
         data["result"] = {"results": [_result_to_data(r) for r in results], "used": used}
@@ -143,6 +148,10 @@ def _entry_from_data(d: dict, bank: FilterBank) -> Entry:
         marks = tuple(_mark_from_data(f, bank, i) for i, f in enumerate(m["filters"]))
         mark = (marks, tuple(m["timing"]), m["policy"])
     entry = Entry(float(d["t"]), d["sensor"], sample_from_data(d["sample"]), mark)
+    if "full" in d:
+        f = d["full"]
+        entry.full = (tuple(_mark_from_data(m, bank, i) for i, m in enumerate(f["filters"])),
+                      {name: tuple(timing) for name, timing in f["timings"].items()}, f["policies"])
     if "result" in d:
         entry.result = (tuple(_result_from_data(r) for r in d["result"]["results"]), bool(d["result"]["used"]))
     return entry
@@ -169,8 +178,10 @@ def _estimate_from_data(vehicle: str, d: dict | None) -> Estimate | None:
 # ---------------------------------------------------------------- vehicles
 
 
-def snapshot_vehicle(v: Vehicle) -> dict:
-    """Plain data of everything ``v`` knows."""
+def snapshot_vehicle(v: Vehicle, history: bool = True) -> dict:
+    """Plain data of everything ``v`` knows; without ``history``, the samples kept to go back to are
+    left out (a restored vehicle then takes a late sample at the current time, and its tuner does
+    not see the samples that were not final yet)."""
     return {
         "version": SNAPSHOT_VERSION,
         "name": v.name,
@@ -178,7 +189,11 @@ def snapshot_vehicle(v: Vehicle) -> dict:
         "presence": v.presence.snapshot(),
         "params": params_to_data(v.params),
         "bank": None if v.bank is None else v.bank.snapshot(),
-        "history": {"floor": v.history.floor, "entries": [_entry_to_data(e) for e in v.history.entries]},
+        "history": {
+            "floor": v.history.floor if history or v.bank is None or v.bank.t is None
+            else max(v.history.floor, v.bank.t),
+            "entries": [_entry_to_data(e) for e in v.history.entries] if history else [],
+        },
         "seq": v.seq,
         "last_estimate": _estimate_to_data(v.last_estimate),
         "next_params_t": v._next_params_t,
@@ -200,8 +215,10 @@ def restore_vehicle(v: Vehicle, snap: dict) -> None:
     if snap["bank"] is not None:
         v.bank = FilterBank(v.params)
         v.bank.restore(snap["bank"], v.params)
-        v.history.entries.extend(_entry_from_data(e, v.bank) for e in snap["history"]["entries"])
-    v.history.floor = float(snap["history"]["floor"])
+        v.history.restore([_entry_from_data(e, v.bank) for e in snap["history"]["entries"]],
+                          float(snap["history"]["floor"]))
+    else:
+        v.history.floor = float(snap["history"]["floor"])
     v.seq = int(snap["seq"])
     v.last_estimate = _estimate_from_data(v.name, snap["last_estimate"])
     v._next_params_t = snap["next_params_t"]

@@ -15,7 +15,6 @@ For every sample the engine accepted:
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 from adaptnav.accuracy import INDICATORS, AccuracyIndicator, Indication
@@ -48,7 +47,7 @@ class Vehicle:
         self.params = ParamState.uniform(config.motion_for(name), n_axes, config.motion_source(name))
         self.bank: FilterBank | None = None
         self.policy: StructurePolicy = POLICIES[config.structure].from_config(name, config)
-        self.history = ReorderHistory(max(config.reorder_window, self.policy.lookback))
+        self.history = ReorderHistory(config.reorder_window, self.policy.lookback)
         self.tuner: Tuner = TUNERS[config.tuning].from_config(name, config)
         self.indicator: AccuracyIndicator = INDICATORS[config.accuracy].from_config(name, config)
         self.seq = 0
@@ -190,7 +189,7 @@ class Vehicle:
             events.append(self.restart(t, f"a gap of {t - bank.t:.3g} s in the data"))
             final = self.history.clear(t)
         elif self.history.enabled:
-            entry.mark = self._mark(sensor)
+            self._keep_state(entry)
             final = self.history.record(entry)
             final_now = False
         else:
@@ -214,37 +213,67 @@ class Vehicle:
         later): go back to before the first sample at or after it that the history still holds, and
         take the later samples again without that sensor's."""
         self._isolating = None
-        later = self.history.take_later(math.nextafter(max(since, self.history.floor), -math.inf))
+        earlier, later = self.history.take_since(max(since, self.history.floor), inclusive=True)
         if not later:
             return
-        self._rewind(later, keep=sensor)
+        self._rewind(earlier + later, keep=sensor)
         published = self.seq, self.last_estimate, self._next_params_t
         assert self.bank is not None
+        for e in earlier:
+            self._retake(e)
         for e in later:
-            again = Entry(e.t, e.sensor, e.sample, self._mark(e.sensor))
+            if e.sensor != sensor:
+                self._retake(e)
+                continue
+            again = Entry(e.t, e.sensor, e.sample, None)
+            self._keep_state(again)
             self.history.record(again)
-            track = self.presence.tracks[e.sensor]
-            if e.sensor == sensor:
-                self.bank.predict(e.t)
-                if self.bank.integrated(sensor):
-                    self.bank.restart_integrator(sensor)
-                track.accept(e.t)
-                again.result = ((), False)
-            else:
-                self._step(track, e.sample, again)
+            self.bank.predict(e.t)
+            if self.bank.integrated(sensor):
+                self.bank.restart_integrator(sensor)
+            self.presence.tracks[sensor].accept(e.t)
+            again.result = ((), False)
         self.seq, self.last_estimate, self._next_params_t = published
+
+    def _retake(self, e: Entry) -> list[Output]:
+        """Take a sample of the history again (after going back); returns what finalising said."""
+        again = Entry(e.t, e.sensor, e.sample, None)
+        self._keep_state(again)
+        final = self.history.record(again)
+        self._step(self.presence.tracks[e.sensor], e.sample, again)
+        return self._finalize(final, apply=False) if final else []
+
+    def _keep_state(self, entry: Entry) -> None:
+        """Give a new history entry the state that taking it changes (and, at a checkpoint, the whole
+        state), to go back to."""
+        entry.mark = self._mark(entry.sensor)
+        if self.history.wants_checkpoint(entry.t):
+            assert self.bank is not None
+            tracks = self.presence.tracks
+            entry.full = (entry.mark[0], {name: tr.timing() for name, tr in tracks.items()},
+                          {name: self.policy.mark(name) for name in tracks})
 
     def _mark(self, sensor: str) -> tuple:
         """The state that taking a sample of ``sensor`` changes, to go back to."""
         assert self.bank is not None
         return self.bank.mark(), self.presence.tracks[sensor].timing(), self.policy.mark(sensor)
 
-    def _rewind(self, later: list[Entry], keep: str | None = None) -> None:
-        """Go back to the state before the first of ``later`` (the structure policy's state of sensor
+    def _rewind(self, entries: list[Entry], keep: str | None = None) -> None:
+        """Go back to the state before the first of ``entries`` (the structure policy's state of sensor
         ``keep`` stays as it is: it has just decided about that sensor)."""
         assert self.bank is not None
-        self.bank.rewind(later[0].mark[0])
-        for e in reversed(later):
+        first = entries[0]
+        if first.mark is None:  # a checkpoint beyond the window: its whole state
+            marks, timings, policy_marks = first.full
+            self.bank.rewind(marks)
+            for name, timing in timings.items():
+                self.presence.tracks[name].restore_timing(timing)
+            for name, policy_mark in policy_marks.items():
+                if name != keep:
+                    self.policy.rewind(name, policy_mark)
+            return
+        self.bank.rewind(first.mark[0])
+        for e in reversed(entries):
             _, timing, policy_mark = e.mark
             self.presence.tracks[e.sensor].restore_timing(timing)
             if e.sensor != keep:
@@ -298,17 +327,21 @@ class Vehicle:
         return {"innovation": normalized, "innovation_sensor": sensor, "innovation_used": used}
 
     def _reorder(self, sensor: str, sample: SensorSample) -> list[Output]:
-        """A sample older than the newest one processed, within the reorder window: go back to just
-        before the first later sample, take this one, then the later ones again. Only this sample's
-        outputs are returned; the later samples' estimates were published already."""
-        later = self.history.take_later(sample.t)
-        self._rewind(later)
-        outputs = self.take(sensor, sample)
+        """A sample older than the newest one processed, within the history: go back to just before
+        the first later sample (or to the checkpoint before it), take this one, then the later ones
+        again. Only this sample's outputs are returned; the later samples' estimates were published
+        already."""
+        earlier, later = self.history.take_since(sample.t)
+        self._rewind(earlier + later)
+        outputs: list[Output] = []
+        published = self.seq, self.last_estimate, self._next_params_t
+        for e in earlier:
+            outputs += self._retake(e)
+        self.seq, self.last_estimate, self._next_params_t = published
+        outputs += self.take(sensor, sample)
         published = self.seq, self.last_estimate, self._next_params_t
         for e in later:
-            again = Entry(e.t, e.sensor, e.sample, self._mark(e.sensor))
-            outputs += self._finalize(self.history.record(again), apply=False)
-            self._step(self.presence.tracks[e.sensor], e.sample, again)
+            outputs += self._retake(e)
         self.seq, self.last_estimate, self._next_params_t = published
         return outputs
 

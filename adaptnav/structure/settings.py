@@ -54,7 +54,7 @@ class StructureSettings(BaseModel):
     is an unresolved conflict (both left out, mode degraded)."""
     readmit_after: float = Field(default=120.0, ge=0.0, allow_inf_nan=False)
     """s a quarantined sensor must agree with the estimate before it is used again."""
-    lookback: float = Field(default=300.0, ge=0.0, allow_inf_nan=False)
+    lookback: float = Field(default=30.0, ge=0.0, allow_inf_nan=False)
     """s of samples kept so that those taken between a fault's onset and its detection can be taken
     out of the estimate when the fault is isolated."""
     timeout_intervals: float = Field(default=5.0, gt=1.0, allow_inf_nan=False)

@@ -469,7 +469,7 @@ class Daemon:
             return
         started = time.perf_counter()
         envelope = {"format": FORMAT, "version": VERSION, **self._identity(), "written_unix": time.time(),
-                    "stats": asdict(self.stats), "engine": self.engine.snapshot()}
+                    "stats": asdict(self.stats), "engine": self.engine.snapshot(history=False)}
         data = encode(envelope)
         self.snapshot_pause_s = time.perf_counter() - started
         if background:
