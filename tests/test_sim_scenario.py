@@ -50,7 +50,7 @@ def test_every_builtin_loads_and_every_sensor_reports():
         assert scenario.name == name and scenario.description and "\n" not in scenario.description
         assert Scenario.model_validate(scenario.model_dump()) == scenario
         sim = simulate(scenario)
-        assert 0 < sim.n_samples <= 20_000, name
+        assert 0 < sim.n_samples <= 120_000, name  # (slow error components need hour-long records)
         for run in sim.vehicles.values():
             for sensor, out in run.sensors.items():
                 assert out.t_ns.size > 0, (name, sensor)

@@ -18,10 +18,17 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import os
 import sys
 from collections.abc import Callable, Sequence
 
 from adaptnav import __version__
+
+# The estimator's matrices are small: BLAS threads only contend with the process's own work (on a
+# shared 2-core machine they made small solves 4-20x slower). Set before numpy is first imported
+# (nothing above imports it).
+for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_variable, "1")
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
