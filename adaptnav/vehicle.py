@@ -143,10 +143,22 @@ class Vehicle:
         outputs: list[Output] = []
         if self.bank is not None:
             outputs += self._rebuild()
+            # the kept covariance was computed with the old values: at least the new ones' steady state
+            self.bank.make_consistent(self._intervals())
         stamp = t if t is not None else (self.bank.t if self.bank is not None and self.bank.t else 0.0)
         outputs += [Event(self.name, stamp, EventType.RETUNE, None, reason, code, evidence),
                     self.param_report(stamp)]
         return outputs
+
+    def _intervals(self) -> dict[str, float]:
+        """The sample interval of every sensor in use (its period, or its typical interval)."""
+        intervals = {}
+        for name in self.presence.in_use:
+            track = self.presence.tracks[name]
+            interval = track.period or track.typical_interval
+            if interval:
+                intervals[name] = interval
+        return intervals
 
     def mode(self) -> Mode:
         """``initializing`` while a coordinate in use is still diffuse; else the structure policy's

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from adaptnav.filters.consistency import consistent_covariance, steady_covariance
 from adaptnav.filters.kalman import ContinuousDiscreteKF, FilterMark, Innovation, UpdateResult
 from adaptnav.filters.measurement import innovate, restart_integrator
 from adaptnav.models.assembly import assemble
@@ -53,6 +54,13 @@ class FilterBank:
             f.set_model(_model(params, group[0]))
         self.groups, self.filters = groups, filters
         self._single = len(groups) == 1
+
+    def make_consistent(self, intervals: dict[str, float]) -> None:
+        """Raise every filter's covariance to at least the steady state of its model under the
+        sensors' sampling ``intervals`` (after a retune: the mean stays, see :mod:`.consistency`)."""
+        for f in self.filters:
+            sampled = {name: dt for name, dt in intervals.items() if name in f.model.measurements}
+            f.P = consistent_covariance(f.P, steady_covariance(f.model, sampled, f.P))
 
     def restart(self) -> None:
         """Start every filter again from the priors of its model."""
