@@ -11,10 +11,9 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from adaptnav.evaluation.metrics import calibration
-from adaptnav.evaluation.tracks import run_against_truth
-from adaptnav.evaluation.metrics import TWO_SIGMA_COVERAGE
 from adaptnav.engine import Engine
+from adaptnav.evaluation.metrics import TWO_SIGMA_COVERAGE, calibration
+from adaptnav.evaluation.tracks import run_against_truth
 from adaptnav.sim import load_scenario, simulate
 
 RUNS = 40

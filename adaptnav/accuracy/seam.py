@@ -8,6 +8,22 @@ gives the estimate's predicted error variances and may add optional Estimate fie
 budget, the covariance, a tolerance forecast). It sees final samples once, in time order, through
 :meth:`~AccuracyIndicator.observe` (for a self-check), and may answer with events. It changes
 nothing in the filters.
+
+Optional Estimate fields (``Indication.extras``) are JSON-able and hold finite numbers only (``null``
+where a value does not exist, e.g. no tolerance crossing within the horizon). The names in use:
+
+* ``cov_position_velocity``: per axis, the covariance of the position and velocity errors (with
+  ``var_position`` and ``var_velocity``, the full 2x2 covariance of each axis);
+* ``budget``, ``budget_velocity``: per part (``fluctuation``, ``systematic``, ``initial``,
+  ``parameters``, ``self_check``), the share of the published variance per axis (12.20)-(12.23);
+* ``self_check``: per axis, the factor by which the self-check widened the position variance;
+* ``time_to_tolerance``: per axis, seconds until the predicted RMS error reaches the tolerance;
+* ``systematic_rms``: per sensor, the B per axis of its systematic error as its configured source
+  gives it ((a)/(b)/(c) of section 12.6, (12.24)).
+
+An indicator must accept its own :meth:`~AccuracyIndicator.snapshot` in
+:meth:`~AccuracyIndicator.restore` on a new instance built by ``from_config`` with the same
+configuration, and continue exactly.
 """
 
 from __future__ import annotations
