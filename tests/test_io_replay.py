@@ -414,12 +414,23 @@ def test_the_config_file_is_used(tmp_path, capsys):
     assert record.metadata == {"axes.v1": "x,y,z", "axes.v2": "along"}  # the configuration wins
 
 
-def test_a_bad_config_file_exits_1(tmp_path, capsys):
+def test_a_bad_config_file_exits_2(tmp_path, capsys):
     inp = _write_simulated(tmp_path / "in.mcap")
     config = tmp_path / "bad.toml"
     config.write_text("gate_sigma = -1\n")
     code, out = _replay_cli(tmp_path, inp, "--config", str(config))
-    assert code == 1 and "configuration" in capsys.readouterr().err and not out.exists()
+    assert code == 2 and "configuration" in capsys.readouterr().err and not out.exists()
+
+
+def test_a_service_configuration_serves_replay_too(tmp_path):
+    inp = _write_simulated(tmp_path / "in.mcap")
+    config = tmp_path / "service.toml"
+    config.write_text('[zenoh]\nprefix = "adaptnav"\n\n[engine]\ngate_sigma = 5.0\n\n[engine.vehicles.v1]\naxes = ["along"]\n')
+    code, out = _replay_cli(tmp_path, inp, "--config", str(config))
+    assert code == 0
+    with open(out, "rb") as f:
+        (record,) = make_reader(f).iter_metadata()
+    assert record.metadata["axes.v1"] == "along"
 
 
 def test_an_unwritable_output_exits_1(tmp_path, capsys):

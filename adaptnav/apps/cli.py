@@ -155,11 +155,11 @@ def _two_pass(args: argparse.Namespace) -> int:
     module = importlib.import_module("adaptnav.apps.two_pass")
     if hasattr(module, "run_two_pass"):
         return module.run_two_pass(args)
-    from adaptnav.config import EngineConfig
+    from adaptnav.apps.serve_config import engine_config_from_toml
     from adaptnav.io.mcap.recording import RecordingError
 
     try:
-        config = EngineConfig.from_toml(args.config) if args.config else None
+        config = engine_config_from_toml(args.config) if args.config else None
     except ValueError as exc:
         print(f"adaptnav replay: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -134,12 +134,15 @@ def _summary(stats: ReplayStats) -> str:
 
 
 def run_replay(args: argparse.Namespace) -> int:
-    """``adaptnav replay``: returns 0, or 1 with a one-line reason on stderr if it cannot run."""
+    """``adaptnav replay``: returns 0; 2 for an invalid configuration, 1 if it cannot do the work, each
+    with a one-line reason on stderr (the policy of :mod:`adaptnav.apps.cli`)."""
+    from adaptnav.apps.serve_config import engine_config_from_toml
+
     try:
-        config = EngineConfig.from_toml(args.config) if args.config else None
+        config = engine_config_from_toml(args.config) if args.config else None
     except ValueError as e:
         print(f"adaptnav replay: {e}", file=sys.stderr)
-        return 1
+        return 2
     try:
         stats = replay(args.input, args.output, config,
                        progress=sys.stderr if not args.no_progress and sys.stderr.isatty() else None)

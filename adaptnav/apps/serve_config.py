@@ -197,3 +197,10 @@ def defaults() -> dict[str, dict[str, Any]]:
     """The default of every daemon setting, by table (for ``--help``)."""
     config = ServiceConfig()
     return {name: getattr(config, name).model_dump() for name in ("zenoh", "state", "daemon", "record", "log")}
+
+
+def engine_config_from_toml(path: str | Path) -> EngineConfig:
+    """The estimator configuration of a file that is either a service configuration (its ``[engine]``
+    table) or a bare estimator configuration, so one file serves ``serve`` and ``replay``;
+    ValueError with a one-line reason."""
+    return ServiceConfig.from_toml(path).engine
