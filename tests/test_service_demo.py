@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from adaptnav.apps.demo import position_accuracy, run_demo
+from adaptnav.apps.demo import calibration_scores, calibration_warnings, position_accuracy, run_demo
 from adaptnav.io.rerun.readback import entity_rows
 from adaptnav.sim import TruthTrack, load_scenario, simulate
 from adaptnav.types import Estimate
@@ -109,3 +109,25 @@ def test_position_accuracy_against_hand_computed_values() -> None:
     assert position_accuracy(estimates, truth, "other", ("along",)) == {}
     late = position_accuracy(estimates, truth, "v1", ("along", "cross"), since=1.0)["along"]
     assert late.n == 2 and late.nees == pytest.approx((4 + 9) / 2)
+
+
+def _estimates_with_errors(scale: float, n: int = 4000, seed: int = 7) -> tuple[list[Estimate], TruthTrack]:
+    """Independent errors of standard deviation ``scale`` against a predicted variance of 1 (one per
+    second, so every sample is effectively independent)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n, dtype=float)
+    truth = TruthTrack(t_ns=(t * 1e9).astype(np.int64), position=np.zeros((n, 1)), velocity=np.zeros((n, 1)))
+    estimates = [Estimate("v", float(ti), i, (float(e),), (0.0,), (1.0,), (1.0,), ("a",), "normal")
+                 for i, (ti, e) in enumerate(zip(t, scale * rng.standard_normal(n), strict=True))]
+    return estimates, truth
+
+
+@pytest.mark.parametrize(("scale", "flagged"), [(1.0, False), (1.25, True), (0.8, True)])
+def test_the_demo_says_plainly_when_the_predicted_sigma_is_off_by_a_quarter(scale: float, flagged: bool) -> None:
+    estimates, truth = _estimates_with_errors(scale)
+    scores = calibration_scores(estimates, truth, "v", ("x",), since=0.0)
+    assert scores["x"].n_eff == pytest.approx(4000, rel=0.1)
+    warnings = calibration_warnings({("v", "x"): scores["x"]})
+    assert bool(warnings) is flagged
+    if flagged:
+        assert "calibration is OFF for v/x" in warnings[0] and "not to be trusted" in warnings[0]

@@ -23,7 +23,7 @@ import subprocess
 import sys
 import time
 from argparse import Namespace
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +32,7 @@ import zenoh
 from adaptnav.config import EngineConfig, VehicleConfig
 from adaptnav.engine import Engine
 from adaptnav.evaluation.metrics import Calibration, calibration
+from adaptnav.evaluation.scoring import COVERAGE_BAND, NEES_BAND, Score, ScoreAccumulator, verdict
 from adaptnav.io.rerun.log import RerunLogger
 from adaptnav.io.zenoh.collector import EstimateCollector
 from adaptnav.io.zenoh.config import check_loopback_endpoint
@@ -44,6 +45,22 @@ SILENCE_PERIODS = 5.0
 """A sensor silent for this many of its sample intervals drops its liveliness token (a dropout)."""
 
 
+def _paired(
+    estimates: Sequence[Estimate], truth: TruthTrack, vehicle: str, axes: Sequence[str], since: float
+) -> Iterator[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
+    """Per axis, the times, position errors and predicted variances of ``vehicle``'s estimates from
+    ``since`` on, inside the truth's time span (the truth is reported at every sample time, so the
+    interpolation is exact there)."""
+    mine = [e for e in estimates if e.vehicle == vehicle]
+    t_truth = truth.t_ns / 1e9
+    t = np.array([e.t for e in mine])
+    inside = (t >= max(since, t_truth[0])) & (t <= t_truth[-1]) if mine else np.zeros(0, dtype=bool)
+    for k, axis in enumerate(axes):
+        position = np.array([e.position[k] for e in mine])[inside]
+        variance = np.array([e.var_position[k] for e in mine])[inside]
+        yield axis, t[inside], position - np.interp(t[inside], t_truth, truth.position[:, k]), variance
+
+
 def position_accuracy(
     estimates: Sequence[Estimate],
     truth: TruthTrack,
@@ -51,26 +68,29 @@ def position_accuracy(
     axes: Sequence[str],
     since: float = -math.inf,
 ) -> dict[str, Calibration]:
-    """Per axis, the calibration of the position estimates of ``vehicle`` from ``since`` on.
-
-    The truth is interpolated to each estimate's time (it is reported at every sample time, so it
-    is exact there); estimates outside the truth's time span, or with a zero predicted variance
-    (a sensor with no noise), are left out.
-    """
-    mine = [e for e in estimates if e.vehicle == vehicle]
-    t_truth = truth.t_ns / 1e9
-    t = np.array([e.t for e in mine])
-    start = max(since, t_truth[0])
-    inside = (t >= start) & (t <= t_truth[-1]) if mine else np.zeros(0, dtype=bool)
+    """Per axis, the calibration of the position estimates of ``vehicle`` from ``since`` on; estimates
+    with a zero predicted variance (a sensor with no noise) are left out."""
     result = {}
-    for k, axis in enumerate(axes):
-        position = np.array([e.position[k] for e in mine])[inside]
-        variance = np.array([e.var_position[k] for e in mine])[inside]
+    for axis, _, err, variance in _paired(estimates, truth, vehicle, axes, since):
         positive = variance > 0
         if positive.any():
-            err = position - np.interp(t[inside], t_truth, truth.position[:, k])
             result[axis] = calibration(err[positive], variance[positive])
     return result
+
+
+def calibration_scores(
+    estimates: Sequence[Estimate], truth: TruthTrack, vehicle: str, axes: Sequence[str], since: float
+) -> dict[str, Score]:
+    """Per axis, the calibration of the position estimates from ``since`` on with its standard error
+    from the effectively independent samples (:class:`~adaptnav.evaluation.scoring.ScoreAccumulator`)."""
+    scores = {}
+    for axis, t, err, variance in _paired(estimates, truth, vehicle, axes, since):
+        accumulator = ScoreAccumulator()
+        accumulator.add(t, err, variance)
+        score = accumulator.score()
+        if score is not None:
+            scores[axis] = score
+    return scores
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -83,8 +103,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                                                         "(then keep serving until Ctrl-C)")
     p.add_argument("--web-port", type=int, default=9090, help="web viewer port with --serve")
     p.add_argument("--grpc-port", type=int, default=9877, help="Rerun gRPC proxy port with --serve")
+    p.add_argument("--strict", action="store_true",
+                   help="exit 1 when the accuracy indication is not calibrated (mean(err²/var) or the 2-sigma "
+                        "coverage off its band by more than 2 SE)")
     p.add_argument("--screenshot", metavar="FILE.png", help="also render the dashboards headless to this PNG "
                                                             "(needs a Vulkan driver) (default: no)")
+
+
+def calibration_warnings(scores: dict[tuple[str, str], Score]) -> list[str]:
+    """A plain line for each vehicle axis whose accuracy indication is off its calibration bands."""
+    return [
+        f"adaptnav demo: calibration is OFF for {vehicle}/{axis}: mean(err²/var) {s.nees:.3g} +- {s.nees_se:.2g} "
+        f"(target {NEES_BAND[0]}-{NEES_BAND[1]}), {100 * s.coverage:.1f}% inside 2 sigma "
+        f"(target {100 * COVERAGE_BAND[0]:.0f}-{100 * COVERAGE_BAND[1]:.0f}%), {s.n_eff:.0f} effectively "
+        f"independent samples: the predicted variance is not to be trusted"
+        for (vehicle, axis), s in scores.items() if verdict(s) == "OFF"
+    ]
 
 
 def run_live(
@@ -175,8 +209,8 @@ class WebViewer:
 
 
 def run_demo(args: Namespace) -> int:
-    """``adaptnav demo`` (args: scenario, duration, speed, rrd, listen, serve, screenshot); 0 when every
-    sample was estimated."""
+    """``adaptnav demo`` (args: scenario, duration, speed, rrd, listen, serve, screenshot, strict); 0 when
+    every sample was estimated (and, with ``strict``, the accuracy indication is calibrated)."""
     serve, screenshot = getattr(args, "serve", False), getattr(args, "screenshot", None)
     try:
         listen = check_loopback_endpoint(args.listen)
@@ -219,6 +253,13 @@ def run_demo(args: Namespace) -> int:
         for axis, c in position_accuracy(collector.estimates, run.truth, vehicle, run.axes, since).items()
     }
     print(_summary(scenario.name, duration, stats, collector, accuracy, since, args.rrd))
+    warnings = calibration_warnings({
+        (vehicle, axis): score
+        for vehicle, run in sim.vehicles.items()
+        for axis, score in calibration_scores(collector.estimates, run.truth, vehicle, run.axes, since).items()
+    })
+    for line in warnings:
+        print(line)
     if screenshot:
         _screenshot(args.rrd, screenshot)
     if viewer is not None:
@@ -226,7 +267,7 @@ def run_demo(args: Namespace) -> int:
     if not accuracy or not all(math.isfinite(c.nees) for c in accuracy.values()):
         print("adaptnav demo: no usable estimates came back", file=sys.stderr)
         return 1
-    return 0
+    return 1 if warnings and getattr(args, "strict", False) else 0
 
 
 def _screenshot(rrd: str, png: str) -> None:

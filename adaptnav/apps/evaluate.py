@@ -37,15 +37,13 @@ from pathlib import Path
 
 import numpy as np
 
-from adaptnav.evaluation.scoring import Score, ScoreAccumulator, pieces
+from adaptnav.evaluation.scoring import COVERAGE_BAND, NEES_BAND, Score, ScoreAccumulator, pieces, verdict
 from adaptnav.evaluation.segments import SEGMENTS, SegmentSpec, Windows, event_segments, mask, total
 from adaptnav.io.mcap.recording import RecordingError, read_recording, recording_axes
 from adaptnav.types import Event, Mode
 from adaptnav.wire.keys import parse_topic
 from adaptnav.wire.schema import decode_estimate, decode_event, decode_truth
 
-NEES_BAND = (0.85, 1.2)
-COVERAGE_BAND = (0.93, 0.97)
 QUANTITIES = ("position", "velocity")
 
 
@@ -197,18 +195,6 @@ class EvalRow:
     score: Score
     verdict: str
     """``ok``, ``OFF`` (outside the band by more than 2 SE) or ``few`` (outside, within 2 SE)."""
-
-
-def verdict(score: Score) -> str:
-    """``ok`` inside both bands; ``OFF`` when NEES or coverage misses its band by more than 2 SE; else ``few``."""
-    def judge(value: float, se: float, band: tuple[float, float]) -> str:
-        if band[0] <= value <= band[1]:
-            return "ok"
-        distance = band[0] - value if value < band[0] else value - band[1]
-        return "OFF" if not math.isfinite(se) or distance > 2.0 * se else "few"
-
-    calls = (judge(score.nees, score.nees_se, NEES_BAND), judge(score.coverage, score.coverage_se, COVERAGE_BAND))
-    return "OFF" if "OFF" in calls else ("few" if "few" in calls else "ok")
 
 
 def score(reading: Reading, spec: SegmentSpec, max_gap: float) -> tuple[list[EvalRow], list[str]]:

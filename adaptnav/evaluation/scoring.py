@@ -164,6 +164,24 @@ class ScoreAccumulator:
         )
 
 
+NEES_BAND = (0.85, 1.2)
+"""Calibration target: mean(err^2 / predicted variance) of an honest accuracy indication."""
+COVERAGE_BAND = (0.93, 0.97)
+"""Calibration target: the share of errors inside the predicted 2-sigma band (0.954 when honest)."""
+
+
+def verdict(score: Score) -> str:
+    """``ok`` inside both bands; ``OFF`` when NEES or coverage misses its band by more than 2 SE; else ``few``."""
+    def judge(value: float, se: float, band: tuple[float, float]) -> str:
+        if band[0] <= value <= band[1]:
+            return "ok"
+        distance = band[0] - value if value < band[0] else value - band[1]
+        return "OFF" if not math.isfinite(se) or distance > 2.0 * se else "few"
+
+    calls = (judge(score.nees, score.nees_se, NEES_BAND), judge(score.coverage, score.coverage_se, COVERAGE_BAND))
+    return "OFF" if "OFF" in calls else ("few" if "few" in calls else "ok")
+
+
 def ratio_with_se(numerators: Sequence[float], denominators: Sequence[float]) -> tuple[float, float]:
     """sum(a) / sum(b) over runs, and its standard error from the per-run spread (the ratio estimator's
     linearisation: SE = sqrt(sum (a_i - R b_i)^2 / (n (n - 1))) / mean(b)); the SE is NaN for one run.
