@@ -59,6 +59,8 @@ class Vehicle:
         """Whether a role looks at final samples (else they are not handed out at all)."""
         self._passthrough = getattr(self.indicator, "passthrough", False)
         """Whether the accuracy indicator publishes the filters' own variances as they are."""
+        self._has_override = hasattr(self.policy, "mode_override")
+        """Whether the structure policy may override the mode."""
         self._mode_key: tuple[str, ...] | None = None
         self._mode = Mode.MEMORY
         self._isolating: tuple[str, float] | None = None
@@ -167,9 +169,10 @@ class Vehicle:
         in_use = self.presence.in_use
         if in_use and self.bank is not None and self.bank.position_diffuse():
             return Mode.INITIALIZING
-        override = getattr(self.policy, "mode_override", None)
-        if override is not None:
-            return override
+        if self._has_override:
+            override = self.policy.mode_override  # type: ignore[attr-defined]
+            if override is not None:
+                return override
         if in_use is not self._mode_key:  # (a new tuple whenever the sensors in use change)
             self._mode_key, self._mode = in_use, steady_mode(self.presence.kinds_in_use())
         return self._mode
@@ -186,19 +189,20 @@ class Vehicle:
         bank = self.bank
         assert bank is not None
         t = sample.t
+        newest = bank.t
         events: list[Output] = []
         entry = Entry(t, sensor, sample, None)
         final_now = True
-        if bank.t is not None and t < bank.t:
+        if newest is not None and t < newest:
             if self.history.can_reorder(t):
                 return outputs + self._reorder(sensor, sample)
             # Too late to go back: taken at the current time (the prediction does nothing).
             events.append(Event(self.name, t, EventType.ALARM, sensor,
-                                f"{bank.t - t:.3g} s older than the newest sample: taken at the current time",
+                                f"{newest - t:.3g} s older than the newest sample: taken at the current time",
                                 Code.LATE))
-            final = self.history.clear(bank.t)
-        elif bank.t is not None and t - bank.t > self.config.max_gap:
-            events.append(self.restart(t, f"a gap of {t - bank.t:.3g} s in the data"))
+            final = self.history.clear(newest)
+        elif newest is not None and t - newest > self.config.max_gap:
+            events.append(self.restart(t, f"a gap of {t - newest:.3g} s in the data"))
             final = self.history.clear(t)
         elif self.history.enabled:
             self._keep_state(entry)
@@ -322,7 +326,8 @@ class Vehicle:
                 bank.restart_integrator(sensor)
         track.accept(t)
         entry.result = (results, used)
-        return self.estimate(t, self._innovation_fields(sensor, results, used)), events
+        fields = self._innovation_fields(sensor, results, used) if self.config.innovations else None
+        return self.estimate(t, fields), events
 
     def _innovation_fields(self, sensor: str, results: tuple[UpdateResult, ...], used: bool) -> dict | None:
         """With ``config.innovations``: the optional Estimate fields of the sample just taken, its

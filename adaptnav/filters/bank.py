@@ -112,6 +112,9 @@ class FilterBank:
 
     def position_diffuse(self) -> bool:
         """Whether some axis's coordinate has not been observed yet."""
+        if self._single:  # (the common case, without a generator)
+            f = self.filters[0]
+            return f.Pinf is not None and f.is_diffuse(f.model.position)
         return any(f.Pinf is not None and f.is_diffuse(f.model.position) for f in self.filters)
 
     @property

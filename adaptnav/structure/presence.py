@@ -16,7 +16,7 @@ GAP_FACTOR = 1.5
 """An interval longer than this many typical intervals is a gap: the sample opens a new interval."""
 
 
-@dataclass
+@dataclass(slots=True)
 class SensorTrack:
     """Presence and timing of one sensor of one vehicle."""
 
@@ -99,7 +99,7 @@ class SensorTrack:
         return cls(**snap)
 
 
-@dataclass
+@dataclass(slots=True)
 class Presence:
     """The sensors of one vehicle in the order they joined, and what was announced of the others."""
 

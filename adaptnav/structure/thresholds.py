@@ -122,13 +122,13 @@ def window_upcrossing_probability(c: float, window: int, df: int = 1) -> float:
     S_k = S' + y_k and S_{k-1} = S' + y_{k-W} share S' ~ chi2((W - 1) df), so
     P = int f_{S'}(s) P(y > c - s) P(y <= c - s) ds over 0 <= s <= c, with y ~ chi2(df); computed with
     s = c - v^2 (smooth in v) by 128-point Gauss-Legendre quadrature."""
-    term = stats.chi2(df)
+    chi2 = stats.chi2  # (the distribution's functions, not a frozen one: freezing costs milliseconds)
     if window == 1:
-        return float(term.sf(c) * term.cdf(c))
+        return float(chi2.sf(c, df) * chi2.cdf(c, df))
     root = c**0.5
     v = 0.5 * root * (_NODES + 1.0)
     u = v * v
-    integrand = stats.chi2.pdf(c - u, (window - 1) * df) * term.sf(u) * term.cdf(u) * 2.0 * v
+    integrand = chi2.pdf(c - u, (window - 1) * df) * chi2.sf(u, df) * chi2.cdf(u, df) * 2.0 * v
     return float(0.5 * root * np.dot(_WEIGHTS, integrand))
 
 
@@ -143,11 +143,10 @@ def window_threshold(p: float, window: int, df: int = 1, dof: float | None = Non
     ``p`` per sample under the model (see :func:`window_upcrossing_probability`); with ``dof``, for
     innovations divided by a level estimate of that many degrees of freedom (the level is the same
     over a window, its memory being much longer)."""
-    total = stats.chi2(window * df)
-    hi = float(total.isf(p)) * 1.5 + 1.0
+    hi = float(stats.chi2.isf(p, window * df)) * 1.5 + 1.0
     while _mixed_upcrossing(hi, window, df, dof) > p:
         hi *= 1.5
-    lo = float(total.ppf(0.5))
+    lo = float(stats.chi2.ppf(0.5, window * df))
     while _mixed_upcrossing(lo, window, df, dof) < p:
         lo *= 0.5
     return float(optimize.brentq(lambda c: _mixed_upcrossing(c, window, df, dof) - p, lo, hi, xtol=1e-6))
