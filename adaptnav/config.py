@@ -20,8 +20,9 @@ from __future__ import annotations
 
 import tomllib
 from pathlib import Path
+from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from adaptnav.accuracy.settings import AccuracySettings
 from adaptnav.models.params import MotionParams, SensorParams, default_sensor
@@ -66,16 +67,24 @@ class Limits(BaseModel):
     """Commands and liveliness changes remembered for sensors of vehicles not seen yet."""
 
 
+TunerName = Literal["fixed", "auto", "two_level"]
+"""The tuners of :data:`adaptnav.tuning.TUNERS` (the configuration's words for them)."""
+PolicyName = Literal["gate", "fdi"]
+"""The structure policies of :data:`adaptnav.structure.POLICIES`."""
+IndicatorName = Literal["covariance", "honest"]
+"""The accuracy indicators of :data:`adaptnav.accuracy.INDICATORS`."""
+
+
 class EngineConfig(BaseModel):
     """Everything the engine needs besides the data."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    tuning: str = "fixed"
+    tuning: TunerName = "fixed"
     """The tuner (:data:`adaptnav.tuning.TUNERS`): ``fixed`` keeps the configured values or the priors."""
-    structure: str = "gate"
+    structure: PolicyName = "gate"
     """The structure policy (:data:`adaptnav.structure.POLICIES`): ``gate`` leaves out outliers."""
-    accuracy: str = "covariance"
+    accuracy: IndicatorName = "covariance"
     """The accuracy indicator (:data:`adaptnav.accuracy.INDICATORS`): ``covariance`` publishes the
     filters' own variances."""
     tuning_settings: TuningSettings = TuningSettings()
@@ -102,18 +111,6 @@ class EngineConfig(BaseModel):
     """A vehicle silent for longer than this (s) restarts from its priors: nothing it knew still holds,
     and one prediction over an absurd gap would only lose precision."""
 
-    @field_validator("tuning", "structure", "accuracy")
-    @classmethod
-    def _known_role(cls, name: str, info: ValidationInfo) -> str:
-        from adaptnav.accuracy import INDICATORS
-        from adaptnav.structure import POLICIES
-        from adaptnav.tuning import TUNERS
-
-        known = {"tuning": TUNERS, "structure": POLICIES, "accuracy": INDICATORS}[info.field_name]
-        if name not in known:
-            raise ValueError(f"unknown {info.field_name} {name!r}: one of {', '.join(sorted(known))}")
-        return name
-
     @classmethod
     def from_toml(cls, path: str | Path) -> EngineConfig:
         """Read a configuration file; raise ValueError with a readable reason if it is not valid."""
@@ -124,7 +121,7 @@ class EngineConfig(BaseModel):
         try:
             return cls.model_validate(data)
         except ValidationError as exc:
-            raise ValueError(f"invalid configuration {path}: {exc}") from exc
+            raise ValueError(f"invalid configuration {path}: {one_line(exc)}") from None
 
     def motion_for(self, vehicle: str) -> MotionParams:
         v = self.vehicles.get(vehicle)
@@ -152,3 +149,13 @@ class EngineConfig(BaseModel):
         if sensor in self.sensors:
             return self.sensors[sensor], "config"
         return default_sensor(kind), "prior"
+
+
+def one_line(exc: ValidationError) -> str:
+    """A pydantic error as one line: ``field.path: message; ...`` (no URLs, no input echoed)."""
+    parts = []
+    for error in exc.errors(include_url=False, include_input=False):
+        location = ".".join(str(p) for p in error["loc"])
+        message = str(error["msg"]).removeprefix("Value error, ").splitlines()[0]
+        parts.append(f"{location}: {message}" if location else message)
+    return "; ".join(parts)

@@ -425,7 +425,8 @@ def test_a_bad_config_file_exits_2(tmp_path, capsys):
 def test_a_service_configuration_serves_replay_too(tmp_path):
     inp = _write_simulated(tmp_path / "in.mcap")
     config = tmp_path / "service.toml"
-    config.write_text('[zenoh]\nprefix = "adaptnav"\n\n[engine]\ngate_sigma = 5.0\n\n[engine.vehicles.v1]\naxes = ["along"]\n')
+    config.write_text('[zenoh]\nprefix = "adaptnav"\n\n[engine]\ngate_sigma = 5.0\n\n'
+                      '[engine.vehicles.v1]\naxes = ["along"]\n')
     code, out = _replay_cli(tmp_path, inp, "--config", str(config))
     assert code == 0
     with open(out, "rb") as f:

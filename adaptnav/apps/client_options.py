@@ -47,6 +47,6 @@ def client_settings(args: argparse.Namespace) -> SecuritySettings | None:
     try:
         return SecuritySettings.model_validate(data)
     except ValidationError as exc:
-        from adaptnav.apps.serve_config import one_line
+        from adaptnav.config import one_line
 
         raise ValueError(f"invalid {args.security}: {one_line(exc)}") from None

@@ -32,7 +32,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from adaptnav.config import EngineConfig
+from adaptnav.config import EngineConfig, one_line
 from adaptnav.io.zenoh.config import DEFAULT_ENDPOINT, LINK_LEASE_MS, check_endpoints, parse_endpoint
 from adaptnav.io.zenoh.partition import vehicle_chunks
 from adaptnav.io.zenoh.security import SecuritySettings
@@ -181,16 +181,6 @@ class ServiceConfig(BaseModel):
             return type(self).model_validate(data)
         except ValidationError as exc:
             raise ValueError(f"invalid option: {one_line(exc)}") from None
-
-
-def one_line(exc: ValidationError) -> str:
-    """A pydantic error as one line: ``field.path: message; ...`` (no URLs, no input echoed)."""
-    parts = []
-    for error in exc.errors(include_url=False, include_input=False):
-        location = ".".join(str(p) for p in error["loc"])
-        message = str(error["msg"]).removeprefix("Value error, ").splitlines()[0]
-        parts.append(f"{location}: {message}" if location else message)
-    return "; ".join(parts)
 
 
 def defaults() -> dict[str, dict[str, Any]]:

@@ -11,11 +11,17 @@ import importlib
 
 BENCHMARKS = ("efficiency", "throughput", "peers", "tuning", "structure", "accuracy", "service")
 DEFAULT = ("efficiency", "throughput")
+MODULES = {"peers": "adaptnav.apps.bench.peers.claims"}
+"""Benchmarks whose module is not named after them (the peers' package holds the peers themselves)."""
+
+
+def _module(name: str) -> str:
+    return MODULES.get(name, f"adaptnav.apps.bench.{name}")
 
 
 def available() -> list[str]:
     """The benchmarks this installation has."""
-    return [name for name in BENCHMARKS if importlib.util.find_spec(f"adaptnav.apps.bench.{name}") is not None]
+    return [name for name in BENCHMARKS if importlib.util.find_spec(_module(name)) is not None]
 
 
 def run_bench(args: argparse.Namespace) -> int:
@@ -29,6 +35,6 @@ def run_bench(args: argparse.Namespace) -> int:
     for i, name in enumerate(which):
         if i:
             print()
-        module = importlib.import_module(f"adaptnav.apps.bench.{name}")
+        module = importlib.import_module(_module(name))
         status = max(status, module.run(args))
     return status

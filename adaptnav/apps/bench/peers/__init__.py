@@ -23,8 +23,6 @@ component, a fault or a change of structure.
 
 from __future__ import annotations
 
-import argparse
-
 from adaptnav.apps.bench.peers.covariance_matching import CovarianceMatchingKF
 from adaptnav.apps.bench.peers.em_offline import EMOffline
 from adaptnav.apps.bench.peers.kalman import PeerFilter
@@ -56,12 +54,5 @@ __all__ = [
     "PeerFilter",
     "SageHusaKF",
     "VBAdaptiveKF",
-    "run",
 ]
 
-
-def run(args: argparse.Namespace) -> int:
-    """``adaptnav bench peers``: the peers against the ideal filter (see :mod:`.claims`)."""
-    from adaptnav.apps.bench.peers.claims import run as run_claims
-
-    return run_claims(args)
