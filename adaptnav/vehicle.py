@@ -147,6 +147,7 @@ class Vehicle:
             outputs += self._rebuild()
             # the kept covariance was computed with the old values: at least the new ones' steady state
             self.bank.make_consistent(self._intervals())
+        self.policy.retuned(self.params)
         stamp = t if t is not None else (self.bank.t if self.bank is not None and self.bank.t else 0.0)
         outputs += [Event(self.name, stamp, EventType.RETUNE, None, reason, code, evidence),
                     self.param_report(stamp)]

@@ -37,7 +37,7 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 from adaptnav.filters.kalman import Innovation
-from adaptnav.models.params import SensorParams
+from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.structure import plain
 from adaptnav.structure.detectors import cusum, scale, stuck, timing, window
 from adaptnav.structure.pairs import PairAlarm, PairMonitor, pair_key
@@ -50,6 +50,7 @@ from adaptnav.types import Code, Event, EventType, Mode, SensorSample
 
 if TYPE_CHECKING:
     from adaptnav.config import EngineConfig
+    from adaptnav.models.state import ParamState
 
 DEFAULT_RATE = 1.0
 """Sample rate (Hz) assumed for a sensor until its interval is known."""
@@ -88,6 +89,9 @@ class FdiPolicy:
             (s for s in settings.schedule if s.vehicle in (None, vehicle)), key=lambda s: s.t))
         self._schedule_done = 0
         self._saved: dict[int, tuple[float, str, Any]] = {}
+        self._learned: dict[str, SensorParams] = {}
+        """The parameters in use of sensors the vehicle retuned (first axis), for the pairs' models."""
+        self._learned_motion: MotionParams | None = None
         self._next_token = 0
         self._clock = -math.inf
 
@@ -466,8 +470,7 @@ class FdiPolicy:
         pair = self.pairs.get(key)
         if pair is None:
             params = {name: self._params(name) for name in key}
-            pair = self.pairs[key] = PairMonitor(key, self.config.motion_for(self.vehicle), params,
-                                                 self.watches[a].axes)
+            pair = self.pairs[key] = PairMonitor(key, self._motion(), params, self.watches[a].axes)
             self._pair_index.clear()
         return pair
 
@@ -479,7 +482,24 @@ class FdiPolicy:
         return keys
 
     def _params(self, sensor: str) -> SensorParams:
-        return self.config.sensor_for(self.vehicle, sensor, self.watches[sensor].kind)
+        learned = self._learned.get(sensor)
+        return learned if learned is not None else self.config.sensor_for(self.vehicle, sensor,
+                                                                          self.watches[sensor].kind)
+
+    def _motion(self) -> MotionParams:
+        return self._learned_motion or self.config.motion_for(self.vehicle)
+
+    # -- retuning ----------------------------------------------------------------------------------------
+    def retuned(self, params: ParamState) -> None:
+        """The pairs' models take the parameters in use (those of the first axis: a pair's filter
+        serves all axes), so that the pairwise tests judge against what was learned; the states kept
+        to go back to belong to the old models and are dropped (the vehicle does not go back across a
+        retune either)."""
+        self._learned_motion = params.motion[0]
+        self._learned = {name: per_axis[0] for name, per_axis in params.sensors.items()}
+        for key, pair in self.pairs.items():
+            pair.retune(self._motion(), {name: self._params(name) for name in key})
+        self._saved.clear()
 
     @staticmethod
     def _rate(track: SensorTrack, t: float) -> float:
@@ -577,9 +597,14 @@ class FdiPolicy:
             "next_token": self._next_token,
             "clock": None if self._clock == -math.inf else self._clock,
             "schedule_done": self._schedule_done,
+            "learned": {"motion": None if self._learned_motion is None else self._learned_motion.model_dump(),
+                        "sensors": {name: p.model_dump() for name, p in self._learned.items()}},
         }
 
     def restore(self, snap: dict) -> None:
+        learned = snap["learned"]
+        self._learned_motion = None if learned["motion"] is None else MotionParams(**learned["motion"])
+        self._learned = {name: SensorParams(**p) for name, p in learned["sensors"].items()}
         self.watches = {name: plain.watch_from_data(d) for name, d in snap["watches"].items()}
         self.pairs = {}
         self._pair_index = {}

@@ -19,6 +19,7 @@ from adaptnav.types import Code, Event, EventType, SensorSample
 
 if TYPE_CHECKING:
     from adaptnav.config import EngineConfig
+    from adaptnav.models.state import ParamState
 
 GATE_PERSISTENCE = 3
 """After this many samples of one sensor in a row beyond the gate, the gate is suspended for it."""
@@ -81,6 +82,9 @@ class GatePolicy:
         else:
             self._state[sensor] = (gated, False, fits_in_row)
         return Verdict(Decision.LEAVE_OUT, (Event(self.vehicle, t, EventType.ALARM, sensor, detail, code),))
+
+    def retuned(self, params: ParamState) -> None:
+        """The gate compares innovations with the filters' own variances: nothing to take."""
 
     def mark(self, sensor: str) -> tuple[int, bool, int]:
         return self._state.get(sensor, _ARMED)

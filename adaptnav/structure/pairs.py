@@ -74,6 +74,16 @@ class PairMonitor:
         self.model = assemble(motion.replace(var_c0=None), {n: sensors[n] for n in names})
         self.restart()
 
+    def retune(self, motion: MotionParams, sensors: dict[str, SensorParams]) -> None:
+        """Take new parameters without a jump (the shared states are carried); the tests start again,
+        since what they had summed was judged against the old model."""
+        self.model = assemble(motion.replace(var_c0=None), {n: sensors[n] for n in self.names})
+        self.kf.set_model(self.model)
+        fresh = Stream(scale.initial(self.axes), cusum.initial(self.axes), None)
+        self.streams = (fresh._replace(zeta_start=self.streams[0].zeta_start),
+                        fresh._replace(zeta_start=self.streams[1].zeta_start))
+        self.alarm = None
+
     def copy(self) -> PairMonitor:
         """A pair in the same state, with its tests started again (its model is shared)."""
         other = PairMonitor.__new__(PairMonitor)

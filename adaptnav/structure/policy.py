@@ -22,6 +22,7 @@ from enum import StrEnum
 from typing import Any, NamedTuple, Protocol
 
 from adaptnav.filters.kalman import Innovation
+from adaptnav.models.state import ParamState
 from adaptnav.structure.presence import Presence
 from adaptnav.types import Event, Mode, SensorSample
 
@@ -62,6 +63,12 @@ class StructurePolicy(Protocol):
               presence: Presence) -> Verdict:
         """The verdict on one sample of ``sensor`` (called once per taking of the sample);
         ``innovations`` has one entry per group of axes that share a filter."""
+        ...
+
+    def retuned(self, params: ParamState) -> None:
+        """The parameters in use changed (a retune, between two samples; no going back across it): a
+        policy that models the sensors itself takes the new values, so that a learned parameter is
+        not mistaken for a fault."""
         ...
 
     def mark(self, sensor: str) -> Any:
