@@ -151,6 +151,20 @@ class EngineConfig(BaseModel):
         return default_sensor(kind), "prior"
 
 
+ADAPTIVE_ROLES: dict[str, str] = {"tuning": "auto", "structure": "fdi", "accuracy": "honest"}
+"""The roles the commands (``replay``, ``serve``, ``demo``) play unless their configuration names
+others: every parameter learned, faults detected, the accuracy indication honest. A library
+:class:`EngineConfig` gets exactly what it says (by default the plain optimal filter with the
+configured or prior parameters, today's behaviour pinned by the golden test)."""
+
+
+def with_adaptive_roles(config: EngineConfig | None = None) -> EngineConfig:
+    """``config`` (default: none at all) with :data:`ADAPTIVE_ROLES` for every role it does not set."""
+    config = config or EngineConfig()
+    unset = {role: name for role, name in ADAPTIVE_ROLES.items() if role not in config.model_fields_set}
+    return config.model_copy(update=unset) if unset else config
+
+
 def one_line(exc: ValidationError) -> str:
     """A pydantic error as one line: ``field.path: message; ...`` (no URLs, no input echoed)."""
     parts = []

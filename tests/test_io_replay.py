@@ -173,9 +173,11 @@ def test_a_replay_in_another_process_with_another_hash_seed_is_byte_identical(cl
 def test_two_replays_of_one_input_are_byte_identical(clean_run, tmp_path):
     inp, first = clean_run
     (tmp_path / "engine.toml").write_text(CONFIG)
-    from adaptnav.config import EngineConfig
+    from adaptnav.config import EngineConfig, with_adaptive_roles
 
-    stats = replay(inp, tmp_path / "again.mcap", EngineConfig.from_toml(tmp_path / "engine.toml"))
+    # the command plays the adaptive roles the configuration leaves open; the library call is told to
+    config = with_adaptive_roles(EngineConfig.from_toml(tmp_path / "engine.toml"))
+    stats = replay(inp, tmp_path / "again.mcap", config)
     assert (tmp_path / "again.mcap").read_bytes() == first.read_bytes()
     assert stats.samples == 1320 and stats.estimates == 1320 and stats.commands == 2
     assert stats.ignored == 2 * 61 and stats.rejected == 0 and stats.input_error is None
@@ -455,8 +457,9 @@ def test_a_progress_bar_is_drawn_on_the_given_stream_and_changes_nothing(clean_r
     inp, out = clean_run
     stream = io.StringIO()
     (tmp_path / "engine.toml").write_text(CONFIG)
-    from adaptnav.config import EngineConfig
+    from adaptnav.config import EngineConfig, with_adaptive_roles
 
-    replay(inp, tmp_path / "drawn.mcap", EngineConfig.from_toml(tmp_path / "engine.toml"), progress=stream)
+    config = with_adaptive_roles(EngineConfig.from_toml(tmp_path / "engine.toml"))
+    replay(inp, tmp_path / "drawn.mcap", config, progress=stream)
     assert (tmp_path / "drawn.mcap").read_bytes() == out.read_bytes()
     assert "replay: 100%" in stream.getvalue() and f"{len(list(read_recording(inp)))/1000:.2f}k/" in stream.getvalue()

@@ -156,10 +156,11 @@ def _two_pass(args: argparse.Namespace) -> int:
     if hasattr(module, "run_two_pass"):
         return module.run_two_pass(args)
     from adaptnav.apps.serve_config import engine_config_from_toml
+    from adaptnav.config import with_adaptive_roles
     from adaptnav.io.mcap.recording import RecordingError
 
     try:
-        config = engine_config_from_toml(args.config) if args.config else None
+        config = with_adaptive_roles(engine_config_from_toml(args.config) if args.config else None)
     except ValueError as exc:
         print(f"adaptnav replay: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
-from adaptnav.config import EngineConfig, VehicleConfig
+from adaptnav.config import ADAPTIVE_ROLES, EngineConfig, VehicleConfig, with_adaptive_roles
 from adaptnav.engine import Engine
 from adaptnav.evaluation.metrics import Calibration, calibration
 from adaptnav.evaluation.scoring import COVERAGE_BAND, NEES_BAND, Score, ScoreAccumulator, verdict
@@ -132,9 +132,10 @@ def run_live(
 ) -> tuple[PublishStats, EstimateCollector]:
     """Daemon + publisher + collector over loopback, everything logged to ``logger`` (not closed).
 
-    ``config`` holds the estimator's priors; by default only the axes are configured and every
-    sensor gets the prior of its kind."""
-    config = config or EngineConfig(vehicles={v: VehicleConfig(axes=names) for v, names in axes.items()})
+    ``config`` holds the estimator's priors; by default only the axes are configured, every sensor
+    gets the prior of its kind, and the adaptive roles learn the rest (:data:`~adaptnav.config.ADAPTIVE_ROLES`)."""
+    config = config or with_adaptive_roles(EngineConfig(vehicles={v: VehicleConfig(axes=names)
+                                                                  for v, names in axes.items()}))
     engine = Engine(config.model_copy(update={"innovations": True}))  # the dashboards plot them
     with Daemon(engine, listen, prefix, rerun=logger), EstimateCollector(listen, prefix) as collector:
         with SimPublisher(listen, prefix, speed=speed, silence_periods=SILENCE_PERIODS) as publisher:
@@ -169,7 +170,8 @@ def _summary(
         f"  received {len(collector.estimates)} estimates, {collector.params_reports} parameter reports,"
         f" {len(collector.events)} events ({left} sensor_left, {rejected} input_rejected)",
     ]
-    lines.append("  priors: the scenario's nominal parameters")
+    roles = ", ".join(f"{role} {name}" for role, name in ADAPTIVE_ROLES.items())
+    lines.append(f"  priors: none but the axes' names; roles: {roles}")
     lines.append(f"  accuracy over the second half of the run (t >= {since:g} s), against the truth:")
     for (vehicle, axis), c in accuracy.items():
         lines.append(
@@ -234,9 +236,8 @@ def run_demo(args: Namespace) -> int:
         print(f"adaptnav demo: {exc}", file=sys.stderr)
         return 2
     try:
-        # The scenario's nominal parameters are the priors: learning them online is self-tuning's job.
-        stats, collector = run_live(sim_messages, sim.axes, listen, logger, speed=args.speed,
-                                    config=sim.engine_config())
+        # No parameters are given: the estimator learns them (self-tuning) and watches for faults.
+        stats, collector = run_live(sim_messages, sim.axes, listen, logger, speed=args.speed)
     except zenoh.ZError as exc:
         print(
             f"adaptnav demo: cannot listen on {listen} (is `adaptnav serve` running?): {exc}", file=sys.stderr

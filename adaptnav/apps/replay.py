@@ -137,9 +137,10 @@ def run_replay(args: argparse.Namespace) -> int:
     """``adaptnav replay``: returns 0; 2 for an invalid configuration, 1 if it cannot do the work, each
     with a one-line reason on stderr (the policy of :mod:`adaptnav.apps.cli`)."""
     from adaptnav.apps.serve_config import engine_config_from_toml
+    from adaptnav.config import with_adaptive_roles
 
     try:
-        config = engine_config_from_toml(args.config) if args.config else None
+        config = with_adaptive_roles(engine_config_from_toml(args.config) if args.config else None)
     except ValueError as e:
         print(f"adaptnav replay: {e}", file=sys.stderr)
         return 2
