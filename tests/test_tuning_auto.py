@@ -140,23 +140,25 @@ def test_retunes_are_bumpless(monkeypatch):
     ests = [o for o in outputs if isinstance(o, Estimate)]
     retune_t = [o.t for o in outputs if isinstance(o, Event) and o.type == "retune"]
     steps = np.abs(np.diff([e.position[0] for e in ests]))
-    typical = np.median(steps)
     times = np.array([e.t for e in ests])
     for t in retune_t:
         k = int(np.searchsorted(times, t))
         if 0 < k < len(steps):
+            # against the steps around it (the first seconds' steps are large whatever the parameters)
+            typical = np.median(np.r_[steps[max(0, k - 20):k], steps[k + 1:k + 21]])
             assert steps[k] < 20 * typical
 
 
 def test_a_stepped_sigma_is_relearned():
-    """The precise meter's sigma steps 30x at t = 1800 s: the jump is seen within 15 s and the sigma2 in
+    """The precise meter's sigma steps 30x at t = 1800 s: the jump is seen within 6 s (in the samples the
+    gate leaves out, two or three of them, once they are final: the 2 s reorder window) and the sigma2 in
     use is within 30 % of the new value within 300 s (the correlation-accuracy formula needs 97 cells of
     1 s for +-20 % at 1 SE, 389 at 2 SE)."""
     sc = load_scenario("tuning_sigma_step").model_copy(update={"duration": 2200.0})
     _, eng, outputs = _run(sc)
     v = eng.vehicles["aircraft"]
     seen = [t for t, _, names in v.tuner.changes if "gnss" in names and t > 1800.0]
-    assert seen and seen[0] < 1815.0
+    assert seen and seen[0] < 1806.0
     reports = [o for o in outputs if isinstance(o, ParamReport) and o.t > 1800.0]
     hit = [r.t for r in reports if abs(r.sensors["gnss"]["sigma2"].value / 8.1e5 - 1.0) <= 0.3]
     assert hit and hit[0] - 1800.0 < 300.0

@@ -12,7 +12,8 @@ The four operations of §12.1, as the vehicle drives them:
    :mod:`.fitting`) gives every parameter of every axis with its standard error, the axes pooled while
    they agree; before it, and again right after a change of a channel's noise level is detected, the
    fast cross-correlation guess (:mod:`.start`); a sensor too sparse for the grid gets innovation
-   covariance matching (:mod:`.matching`);
+   covariance matching (:mod:`.matching`); a noise level that jumps far up is seen within a few
+   samples by the jump watch on the innovations (:mod:`.jump`), and its new level applied at once;
 3. *retune*: the policy (:mod:`.policy`) turns significant changes into a ParamProposal, which the
    vehicle applies bumplessly (``set_params``);
 4. *filter*: the vehicle's Kalman filters run with the values in use.
@@ -48,12 +49,13 @@ from adaptnav.tuning.fitting import (
     slow_upper_limits,
 )
 from adaptnav.tuning.grid import CellGrid, Plan
-from adaptnav.tuning.matching import JUMP_SAMPLES, InnovationMatching, JumpWatch
+from adaptnav.tuning.jump import JumpWatch
+from adaptnav.tuning.matching import InnovationMatching
 from adaptnav.tuning.policy import RetunePolicy
 from adaptnav.tuning.seam import Observation, ParamProposal
 from adaptnav.tuning.settings import TuningSettings
 from adaptnav.tuning.spectra import Channel
-from adaptnav.tuning.start import Guess, OwnRateResiduals, first_guess
+from adaptnav.tuning.start import MIN_RESIDUALS, Guess, OwnRateResiduals, first_guess
 from adaptnav.tuning.whittle import FitResult
 
 if TYPE_CHECKING:
@@ -162,7 +164,10 @@ class AutoTuner:
         self._sparse: set[str] = set()
         """Sensors too sparse for the grid (innovation matching)."""
         self.jumps: dict[str, JumpWatch] = {}
-        self._jump: tuple[str, list[float]] | None = None
+        self._jump: tuple[str, list[float], int] | None = None
+        """A jump seen and not yet acted on: (sensor, its new sigma2 per axis, samples behind them)."""
+        self._seen_t: dict[str, float] = {}
+        """sensor -> time of its latest observed sample, used or not (the jump watch's interval)."""
         self._t_now = 0.0
         self.changes: list[tuple[float, float, tuple[str, ...]]] = []
         """Detected changes of a channel's noise level: (time detected, estimated onset, sensors)."""
@@ -180,10 +185,18 @@ class AutoTuner:
             self._start(len(sample.value))
         if sensor not in self.origin:
             self._note_origin(sensor, params)
-        if not observation.used or len(sample.value) != self.axes:
+        if len(sample.value) != self.axes:
             return None
         t = sample.t
         self._t_now = t
+        seen = self._seen_t.get(sensor)
+        self._seen_t[sensor] = t
+        if observation.results and seen is not None and sensor in params.sensors:
+            # the samples left out count too: a jump of the noise level is what makes the policy leave
+            # them out (the watch only detects, it learns nothing from them)
+            self._watch(sensor, observation, t - seen, params)
+        if not observation.used:
+            return self._due_proposal(t, params) if self._jump is not None else None
         previous = self._last_t.get(sensor)
         self._last_t[sensor] = t
         if sample.std is not None and previous is not None and len(self.hints.get(sensor, ())) < 32:
@@ -194,6 +207,8 @@ class AutoTuner:
             own = self.own[sensor] = OwnRateResiduals(observation.kind, self.axes)
         if own is not None and own.n < OWN_RATE_RESIDUALS:
             own.add(t, sample.value)
+            if own.n == MIN_RESIDUALS:
+                self._due = True  # the first guess from the sensor's own samples, before the grid has one
         grid = self.grid
         grid.add(sensor, t, sample.value)
         if grid.plans != self._plans_seen:
@@ -201,14 +216,19 @@ class AutoTuner:
             self._sparse = set(grid.sparse())
         if sensor in self._sparse or sensor in self.matching:
             self._match(sensor, observation, previous, params)
-        if observation.results and previous is not None and sensor in params.sensors:
-            watch = self.jumps.get(sensor)
-            if watch is None:
-                watch = self.jumps[sensor] = JumpWatch()
-            if watch.add(observation.results, observation.groups, self.axes):
-                used = tuple(p.sigma2 for p in params.sensors[sensor])
-                self._jump = (sensor, watch.estimate(t - previous, used))
-                self._due = True
+        return self._due_proposal(t, params)
+
+    def _watch(self, sensor: str, observation: Observation, interval: float, params: ParamState) -> None:
+        """The jump watch of one sensor (:mod:`.jump`)."""
+        watch = self.jumps.get(sensor)
+        if watch is None:
+            watch = self.jumps[sensor] = JumpWatch()
+        if watch.add(observation.results, observation.groups, self.axes) and interval > 0.0:
+            used = tuple(p.sigma2 for p in params.sensors[sensor])
+            self._jump = (sensor, watch.estimate(interval, used), watch.count)
+            self._due = True
+
+    def _due_proposal(self, t: float, params: ParamState) -> ParamProposal | None:
         if not self._due:
             return None
         self._due = False
@@ -348,7 +368,9 @@ class AutoTuner:
             q = estimates.get((MOTION, "q"))
             if q is not None and q[0] is not None:
                 evidence["motion_q"] = [None if v is None else [v.value, v.se] for v in q]
-        interval = self.settings.min_interval_cells * T
+        # the first guesses (at the start and after a change) are worth having at once: they come on
+        # their own schedule; the fits at most every min_interval_cells
+        interval = self.settings.min_interval_cells * T if method == "spectral fit" else 0.0
         if self._cells >= 2 * self.settings.first_fit_cells:
             # settled statistics: no faster than the filter settles (at the start, and after a change,
             # the first estimates are worth having at once)
@@ -356,23 +378,24 @@ class AutoTuner:
         return self.policy.propose(estimates, params, t, interval, evidence, urgent=change is not None)
 
     def _jumped(self, t: float, params: ParamState) -> ParamProposal | None:
-        """A sensor's innovations jumped (:class:`~adaptnav.tuning.matching.JumpWatch`): its new level at
+        """A sensor's innovations jumped (:class:`~adaptnav.tuning.jump.JumpWatch`): its new level at
         once, and its statistics start afresh as after a detected change."""
-        sensor, sigma2 = self._jump
+        sensor, sigma2, count = self._jump
         self._jump = None
         for cs in self.sets.values():
             if sensor in cs.names:
                 self._changed(cs, np.array([[c.name == sensor for c in cs.channels]] * self.axes),
-                              np.full((self.axes, len(cs.channels)), float(JUMP_SAMPLES)))
+                              np.full((self.axes, len(cs.channels)), float(count)))
                 break
         self._due = False
-        se = math.sqrt(2.0 / JUMP_SAMPLES)
-        estimates: Estimates = {(sensor, "sigma2"): [Learned(v, se, True, JUMP_SAMPLES, "innovation jump")
+        se = math.sqrt(2.0 / count)
+        estimates: Estimates = {(sensor, "sigma2"): [Learned(v, se, True, count, "innovation jump")
                                                      for v in sigma2]}
         change, self._change = self._change, None
         evidence: dict[str, Any] = {"method": "innovation jump", "sensor": sensor,
-                                    "change_detected": change or {"sensors": [sensor], "cells_since": JUMP_SAMPLES}}
-        return self.policy.propose(estimates, params, t, 0.0, evidence, urgent=True)
+                                    "change_detected": change or {"sensors": [sensor], "cells_since": count}}
+        proposal = self.policy.propose(estimates, params, t, 0.0, evidence, urgent=True)
+        return proposal._replace(since=t) if proposal is not None else None
 
     def _base_T(self) -> float:
         plan = self.grid.plan if self.grid else None
@@ -467,7 +490,8 @@ class AutoTuner:
         if not np.all(np.isfinite(fit.theta)) or not np.all(np.isfinite(fit.cov)):
             return None
         self.fits[a] = fit
-        estimates_from_fit(fit, a, self.axes, estimates, observed_band(data)[0])
+        integrating = {c.name for d in data for c in d.channels if c.kind != "position"}
+        estimates_from_fit(fit, a, self.axes, estimates, observed_band(data)[0], integrating)
         if check and select:
             self._limits[a] = self._undetected(data, fit, a)
         if check:

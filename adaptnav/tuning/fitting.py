@@ -181,6 +181,12 @@ UNSEEN_KNEE = 0.25
 """A slow component whose knee the data do not show gets its rate this far below the lowest observed
 frequency: over the observed band it is then a random walk q_b / w^2, as the data say; below, the
 filter keeps estimating it (an error the filter integrates, underestimated, would make it drift)."""
+POSITION_KNEE = 1.0
+"""... a position meter's, at the lowest observed frequency (whatever the fit's prior-dominated value):
+its slow error is not integrated, so an underestimate below the band costs a bounded amount, while a
+knee put far too low makes the filter distrust the meter at every frequency below the band
+(B^2 = q_b / (2 gamma) grows as 1/gamma). Measured on tuning_two_position (3 runs): steady efficiency
+0.900 with the knee at a quarter of the band's edge, 0.947 at the edge."""
 UPPER_RISE = 1.35
 """NLL rise of a one-sided 95 % upper limit (chi^2(1) 90 % point / 2)."""
 
@@ -306,13 +312,16 @@ def _slow_start_level(sigma2: float, sensor: str, lo: float, hi: float) -> dict[
     return {(sensor, "q_b"): math.log(sigma2) + 2.0 * math.log(cross), (sensor, "gamma"): math.log(lo)}
 
 
-def estimates_from_fit(fit: FitResult, axis: int, axes: int, out: Estimates, lowest: float = 0.0) -> None:
+def estimates_from_fit(fit: FitResult, axis: int, axes: int, out: Estimates, lowest: float = 0.0,
+                       integrating: frozenset[str] | set[str] | None = None) -> None:
     """Add one axis's wire-v1 parameters from its fit to ``out`` (value, SE of the log, learned).
 
     A slow component whose level q_b is learned but whose rate is not (its knee below the observed
     band, or blurred) is given the rate min(gamma, ``lowest``), the lowest observed frequency: over the
     band the data see, it is then what they say, q_b / w^2, and below it the filter stays cautious
-    (the rate at :data:`UNSEEN_KNEE` times the lowest observed frequency)."""
+    (the rate at :data:`UNSEEN_KNEE` times the lowest observed frequency for the ``integrating``
+    sensors, velocity meters and accelerometers; :data:`POSITION_KNEE` times it for the others; all of
+    them when ``integrating`` is None)."""
     lay = fit.layout
     n = fit.ordinates
 
@@ -342,7 +351,10 @@ def estimates_from_fit(fit: FitResult, axis: int, axes: int, out: Estimates, low
             b2, b2_se = fit.combined({(owner, "q_b"): 1.0, (owner, "gamma"): -1.0})
             gamma, g_se = fit.value(owner, "gamma"), fit.se(owner, "gamma")
             if qb_learned and not g_learned and lowest > 0.0:
-                gamma = min(gamma, lowest * UNSEEN_KNEE)
+                if integrating is None or owner in integrating:
+                    gamma = min(gamma, lowest * UNSEEN_KNEE)
+                else:
+                    gamma = lowest * POSITION_KNEE
                 b2 = qb / gamma
             put((owner, "gamma"), gamma, g_se, qb_learned and g_learned)
             put((owner, "B2"), 0.5 * b2, b2_se, qb_learned and g_learned)

@@ -11,7 +11,8 @@ from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.tuning.channels import ChannelSet
 from adaptnav.tuning.estimates import Learned
 from adaptnav.tuning.grid import CellGrid
-from adaptnav.tuning.matching import InnovationMatching, JumpWatch
+from adaptnav.tuning.jump import JumpWatch
+from adaptnav.tuning.matching import InnovationMatching
 from adaptnav.tuning.spectra import Channel
 from adaptnav.tuning.start import OwnRateResiduals
 from adaptnav.tuning.whittle import FitResult, Layout
@@ -73,8 +74,9 @@ def snapshot_auto(t: AutoTuner) -> dict:
         "last_t": t._last_t, "cells": t._cells, "next_fit": t._next_fit, "early": t._early,
         "change": t._change, "due": t._due, "policy": t.policy.snapshot(),
         "changes": [list(c) for c in t.changes], "t_now": t._t_now, "apart": t._apart,
-        "jumps": {k: [[[list(x) for x in r] for r in w.recent], w._signs] for k, w in t.jumps.items()},
-        "jump": None if t._jump is None else [t._jump[0], list(t._jump[1])],
+        "jumps": {k: w.snapshot() for k, w in t.jumps.items()},
+        "jump": None if t._jump is None else [t._jump[0], list(t._jump[1]), t._jump[2]],
+        "seen_t": t._seen_t,
         "limits": {str(a): [[list(k), list(v)] for k, v in lim.items()] for a, lim in t._limits.items()},
     }
 
@@ -119,11 +121,12 @@ def restore_auto(t: AutoTuner, snap: dict) -> None:
     t._t_now = float(snap["t_now"])
     t._apart = bool(snap["apart"])
     t.jumps = {}
-    for k, (recent, signs) in snap["jumps"].items():
+    for k, w_snap in snap["jumps"].items():
         w = JumpWatch()
-        w.recent = [[(float(a), float(b)) for a, b in r] for r in recent]
-        w._signs = [[int(x) for x in sg] for sg in signs]
+        w.restore(w_snap)
         t.jumps[k] = w
-    t._jump = None if snap["jump"] is None else (snap["jump"][0], [float(x) for x in snap["jump"][1]])
+    j = snap["jump"]
+    t._jump = None if j is None else (j[0], [float(x) for x in j[1]], int(j[2]))
+    t._seen_t = {k: float(v) for k, v in snap.get("seen_t", {}).items()}
     t._limits = {int(a): {(k[0], k[1]): Learned(*v) for k, v in lim} for a, lim in snap["limits"].items()}
     t.policy.restore(snap["policy"])

@@ -7,11 +7,15 @@ the proposal that does it.
 * Significance: a parameter changes when its new value differs from the one in use by more than
   ``z_retune`` standard errors and by more than ``min_change``: optimal filters are insensitive to
   their parameters (criticality (kappa^-3 + 3 kappa) / 4, §6.5), so small changes are not worth a retune.
+  A value that is only its kind's default (source "prior": nobody configured or learned it) gives way
+  sooner (:data:`DEFAULT_Z`): a white level's default at one SE, the motion's level at two; so does a
+  white level estimated with four times the information behind the value in use (the first guesses
+  as the data grow; :data:`INFORMATION_RATIO`).
 * Rate: at most one retune per ``min_interval_cells`` base cells and per filter time constant 1/rho
   (:func:`~adaptnav.tuning.auto.filter_time_constant`), unless a change of a channel's noise level was
   detected (then at once).
-* Values the data did not determine keep the value in use; their standard error says so (the
-  posterior's, about the prior's).
+* Values the data did not determine keep the value in use; their standard error says so, capped at a
+  factor e (:data:`NOT_LEARNED_SE`).
 """
 
 from __future__ import annotations
@@ -26,6 +30,10 @@ from adaptnav.tuning.estimates import Estimates, Key, Learned, pooled
 from adaptnav.tuning.seam import ParamProposal
 from adaptnav.tuning.settings import TuningSettings
 
+DEFAULT_Z = {"sigma2": 1.0, "q": 2.0}
+"""The significance (in SE) that replaces a kind's default value (source "prior", nobody configured or
+learned it): a white level's default is no information at all (one SE); the motion's default level is
+a typical vehicle's, and the motion's estimate the least precise of the fit's (two SE)."""
 PRUDENT_FACTOR = 2.0
 """A prudent (not learned) value replaces the one in use when they differ by more than this factor."""
 POOL_CHI2 = 6.63
@@ -40,6 +48,35 @@ def pool_axes(estimates: Estimates) -> Estimates:
         p = pooled(values, POOL_CHI2) if len(values) == len(per_axis) else None
         out[key] = [p] * len(per_axis) if p is not None else list(per_axis)
     return out
+
+
+NOT_LEARNED_SE = 1.0
+"""The SE (of the log) reported at most for a value the data do not determine: "not known to better than
+a factor e". Its posterior SD is about its prior's (up to 7 for a default), but a parameter the data
+cannot tell is one the innovations, and so the filter's errors over the observed band, hardly depend on;
+an SE of a factor e^7 would only inflate a published variance that folds it in, for nothing."""
+
+
+INFORMATION_RATIO = 0.5
+"""A white level estimated with an SE (of its log) below this share of the SE of the value in use (four
+times the information: the first guesses as the data grow) replaces it when they differ by one SE."""
+
+
+def _significance(key: Key, a: int, used: float, v: Learned, params: ParamState, z_retune: float) -> float:
+    """How many SE a learned value must differ from the one in use to replace it: ``z_retune`` against
+    a learned or configured value; less against a kind's default (:data:`DEFAULT_Z`), and for a white
+    level estimated far more precisely than the value in use (:data:`INFORMATION_RATIO`)."""
+    if params.sources.get(key[0], "prior") == "prior":
+        return DEFAULT_Z.get(key[1], z_retune)
+    if key[1] == "sigma2" and used > 0.0:
+        se_used = params.se.get(key)
+        if se_used is not None and a < len(se_used) and v.se_log < INFORMATION_RATIO * se_used[a] / used:
+            return 1.0
+    return z_retune
+
+
+def _reported_se_log(v: Learned) -> float:
+    return v.se_log if v.learned else min(v.se_log, NOT_LEARNED_SE)
 
 
 def _changed(new: float, used: float, se_log: float, z: float, min_change: float) -> bool:
@@ -84,7 +121,9 @@ class RetunePolicy:
             if v is None:
                 return None
             if v.learned:
-                if not _changed(v.value, used, v.se_log, st.z_retune, st.min_change):
+                # a value nobody configured or learned (a kind's default) gives way sooner
+                z = _significance(key, a, used, v, params, st.z_retune)
+                if not _changed(v.value, used, v.se_log, z, st.min_change):
                     return None
             elif not (v.prudent and (used <= 0.0 or abs(math.log(v.value / used)) > math.log(PRUDENT_FACTOR))):
                 return None
@@ -96,7 +135,7 @@ class RetunePolicy:
             per = est.get(report or key, [None] * axes)
             if all(p is None for p in per):
                 return
-            se[key] = tuple(values[a] * per[a].se_log if per[a] is not None else 0.0 for a in range(axes))
+            se[key] = tuple(values[a] * _reported_se_log(per[a]) if per[a] is not None else 0.0 for a in range(axes))
             n[key] = min(int(p.n) for p in per if p is not None)
 
         # motion: the OU velocity (2.26)-(2.27); its level q = 2 beta C2 and its rate beta

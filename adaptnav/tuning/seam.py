@@ -46,6 +46,10 @@ class ParamProposal(NamedTuple):
     n: Mapping[tuple[str, str], int] | None = None
     reason: str = ""
     evidence: Mapping[str, Any] | None = None
+    since: float | None = None
+    """The sample time from which the new values hold, when the tuner knows it (a jump of a noise level
+    seen in samples that are already final): a vehicle that can may take the later samples its history
+    still holds again with them; None, or a vehicle that cannot: from its next sample on."""
 
 
 class Tuner(Protocol):

@@ -65,9 +65,18 @@ def _two_pass_contender(h):
     return h.Contender("adaptnav two-pass", lambda setup: TwoPassEngine(EngineConfig()))
 
 
+EM_MAX_SAMPLES = 100_000
+"""pykalman's EM (offline, ~1.5 ms per sample and iteration pass) is left out of scenarios with more samples
+per run than this (tuning_g_50hz: 108 000; it would take most of the benchmark's time)."""
+
+
 def efficiency_section(h, name: str, runs: int, duration: float | None, stores: dict[int, Published]) -> str:
     """One scenario's table: every contender, whole and steady."""
     peers, missing = peer_contenders(h)
+    samples = _samples_per_run(name, duration)
+    if samples > EM_MAX_SAMPLES and any(p.name == "em_offline" for p in peers):
+        peers = [p for p in peers if p.name != "em_offline"]
+        missing.append(f"em_offline (not run: {samples} samples per run, more than {EM_MAX_SAMPLES})")
     contenders = [h.ideal(), recording_contender(h, "adaptnav", auto_config(), stores), _two_pass_contender(h),
                   *peers]
     result = h.run_benchmark(name, contenders, runs=runs, duration=duration)
@@ -76,6 +85,14 @@ def efficiency_section(h, name: str, runs: int, duration: float | None, stores: 
         lines.append("not available: " + ", ".join(missing))
     lines.append(_verdict(result))
     return "\n".join(lines)
+
+
+def _samples_per_run(name: str, duration: float | None) -> int:
+    from adaptnav.sim import load_scenario
+
+    sc = load_scenario(name)
+    length = min(duration, sc.duration) if duration is not None else sc.duration
+    return int(sum(s.rate * length for v in sc.vehicles for s in v.sensors if s.rate))
 
 
 def _verdict(result) -> str:
