@@ -151,9 +151,12 @@ class EngineConfig(BaseModel):
         return default_sensor(kind), "prior"
 
 
-ADAPTIVE_ROLES: dict[str, str] = {"tuning": "auto", "structure": "fdi", "accuracy": "honest"}
+ADAPTIVE_ROLES: dict[str, str] = {"tuning": "auto", "structure": "gate", "accuracy": "honest"}
 """The roles the commands (``replay``, ``serve``, ``demo``) play unless their configuration names
-others: every parameter learned, faults detected, the accuracy indication honest. A library
+others: every parameter learned, the accuracy indication honest. The fault detector (``structure =
+"fdi"``) is chosen in the configuration: with the parameters known it finds every fault of the
+structure benchmark, but while they are still being learned it takes some of the learning for faults
+(``adaptnav bench structure``). A library
 :class:`EngineConfig` gets exactly what it says (by default the plain optimal filter with the
 configured or prior parameters, today's behaviour pinned by the golden test)."""
 

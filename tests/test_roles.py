@@ -33,8 +33,8 @@ def test_an_unknown_role_names_the_known_ones(tmp_path):
 
 def test_the_commands_play_the_adaptive_roles_the_configuration_leaves_open():
     assert {r: getattr(with_adaptive_roles(), r) for r in ADAPTIVE_ROLES} == ADAPTIVE_ROLES
-    chosen = with_adaptive_roles(EngineConfig(structure="gate"))
-    assert (chosen.tuning, chosen.structure, chosen.accuracy) == ("auto", "gate", "honest")
+    chosen = with_adaptive_roles(EngineConfig(structure="fdi", accuracy="covariance"))
+    assert (chosen.tuning, chosen.structure, chosen.accuracy) == ("auto", "fdi", "covariance")
     assert EngineConfig().tuning == "fixed"  # the library gets exactly what its configuration says
 
 
