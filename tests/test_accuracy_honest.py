@@ -78,7 +78,8 @@ def test_faults_and_learned_parameters_never_put_nan_or_negative_variance_on_the
     v = engine.vehicles["aircraft"]
     se = {(MOTION, "C2"): (40.0,), (MOTION, "beta"): (5e-4,)}
     se.update({(s, "sigma2"): (0.5 * p[0].sigma2,) for s, p in v.params.sensors.items()})
-    out += v.set_params(t=1500.0, se=se, source="learned", code=Code.LEARNED)
+    out += v.set_params(v.params.motion, dict(v.params.sensors), t=1500.0, se=se, source="learned",
+                        code=Code.LEARNED)
     for m in sim.messages():
         if m.topic_kind == "sensor" and m.t > 1500.0:
             out += engine.feed(m.vehicle, m.sensor, m.payload)
@@ -105,3 +106,27 @@ def test_a_restored_engine_continues_bit_identically():
     b.restore(snap)
     for m in messages[cut:cut + 3000]:
         assert a.feed(m.vehicle, m.sensor, m.payload) == b.feed(m.vehicle, m.sensor, m.payload)
+
+
+def test_a_retune_between_two_samples_of_one_time_does_not_break_the_pairwise_check():
+    # three position meters sampled together; a retune after the first one's sample gives its sensor a
+    # slow error (a new state): the next two samples of that time have a larger model than the first
+    sim = simulate(load_scenario("structure_bias3"), seed=1)
+    engine = Engine(sim.engine_config().model_copy(update={"accuracy": "honest"}))
+    v = None
+    out = []
+    for m in sim.messages():
+        if m.t > 400.0:
+            break
+        if m.topic_kind != "sensor":
+            continue
+        out += engine.feed(m.vehicle, m.sensor, m.payload)
+        v = engine.vehicles[m.vehicle]
+        if m.t == 300.0 and m.sensor == "radio1":
+            slow = v.params.sensors["radio1"][0].replace(B2=1e4, gamma=1e-3)
+            out += v.set_params(sensors={"radio1": slow}, t=m.t, source="learned",
+                                se={("radio1", "B2"): (5e3,)}, code=Code.LEARNED)
+    assert v is not None and "radio1.b" in v.bank.filters[0].model.states
+    estimates = [o for o in out if isinstance(o, Estimate) and o.t > 300.0]
+    assert len(estimates) > 200
+    assert all(math.isfinite(x) and x > 0.0 for e in estimates for x in e.var_position + e.var_velocity)

@@ -50,7 +50,8 @@ def _published(motion: MotionParams, sensors: dict[str, SensorParams], se: dict)
         result = f.update(m.h, np.zeros(1), m.sigma2 / PERIODS[name])
         shadow.update(name, result, nominal=False)
         shadow.anchor(f.P)
-    state = ParamState((motion,), {k: (v,) for k, v in sensors.items()}, se)
+    state = ParamState((motion,), {k: (v,) for k, v in sensors.items()}, se,
+                       sources={MOTION: "learned", **{k: "learned" for k in sensors}})
     plan = make_plan(shadow.params, (0,), state, True)
     factor = group_factors(shadow.sensitivities(), plan, (0,), {}).position[0]
     return float(f.P[0, 0]), float(f.P[0, 0] * factor)

@@ -16,7 +16,13 @@ For the position (and likewise the velocity) of one axis, with P the filter's va
   expanding g/P about theta^ gives E[A / P(theta^)] = 1 + u + O(SE^4) (errors of different parameters
   independent). So V = P (1 + u) makes err^2/V unbiased to second order (DESIGN "How we measure"); for
   a rate parameter only the first term is kept (its fixed-gain curvature is not carried; its effect
-  is small);
+  is small). This holds for *learned* values (source ``learned``): the gains follow the estimate, and
+  its error from run to run is what costs. A value the tuner holds (a default, a configured value, a
+  motion level that one channel cannot separate from its own errors, section 12.2) does not follow the
+  data: its SE is the spread of the truth about it, A = P + (theta - theta^) g is linear in the truth at
+  the fixed gains, and its expectation is P itself. Such a value adds nothing to u (to second order in
+  a rate's spread, whose fixed-gain curvature is not carried); whether the innovations agree with it
+  is the self-check's to watch (w);
 * w = (X + m^2) / P: the self-check's widening, the excess covariance X of the samples whose white
   noise the self-check found lambda times larger than modelled, and the square of the mean error m the
   persistent offsets it found caused (:mod:`.shadow`, :mod:`.selfcheck`).
@@ -33,12 +39,17 @@ from typing import NamedTuple
 from adaptnav.accuracy.parameters import FLUCTUATION, INITIAL, SYSTEMATIC, Parameter
 from adaptnav.accuracy.shadow import Sensitivities
 from adaptnav.accuracy.systematic import B2Value
-from adaptnav.models.state import ParamState
+from adaptnav.models.state import MOTION, ParamState
 
 PARTS = ("fluctuation", "systematic", "initial", "parameters", "self_check")
 """The parts of the error budget, in the order of :attr:`AxisFactors.parts`."""
 
 _FLOOR = 1e-12
+LEARNED = "learned"
+UNDETERMINED = 1.0
+"""A value whose SE is at least this times the value itself was not determined by the data (the
+tuner's flat posterior of an undetected component has a log-SD of 1): it counts as held, and the
+expansion behind u, valid for a spread small against the value, is not applied to it."""
 
 
 class Plan(NamedTuple):
@@ -60,16 +71,37 @@ class Plan(NamedTuple):
 _PART_INDEX = {FLUCTUATION: 0, SYSTEMATIC: 1, INITIAL: 2}
 
 
+def _current(params: ParamState, owner: str, name: str, axis: int) -> float | None:
+    """The value of (owner, name) on ``axis`` in ``params`` (None: not a plain field)."""
+    if owner == MOTION:
+        source: object = params.motion[axis] if axis < params.axes else None
+    else:
+        per_axis = params.sensors.get(owner)
+        source = per_axis[axis] if per_axis is not None and axis < len(per_axis) else None
+    value = getattr(source, name, None) if source is not None else None
+    return float(value) if isinstance(value, int | float) else None
+
+
 def make_plan(plist: Sequence[Parameter], group: Sequence[int], params: ParamState, with_se: bool) -> Plan:
+    """The plan of one group: the SEs of the *learned* values only, those the data determined (a held
+    or undetermined value's SE is the spread of
+    the truth about it, whose mean error it is: zero, at gains that do not follow the data; see the
+    module docstring), relative to the value in use and applied to the value the derivatives were taken
+    at (the tangent recursion may still carry the previous values for a moment after a retune)."""
     se = [[0.0] * len(plist) for _ in group]
     if with_se:
         for j, p in enumerate(plist):
             per_axis = params.se.get(p.key)
-            if per_axis is None:
+            if per_axis is None or params.sources.get(p.owner) != LEARNED:
                 continue
             for k, a in enumerate(group):
                 if a < len(per_axis):
                     v = float(per_axis[a])
+                    now = _current(params, p.owner, p.name, a)
+                    if now is not None and now > 0.0 and p.value > 0.0:
+                        if v >= UNDETERMINED * now:
+                            continue
+                        v *= p.value / now
                     se[k][j] = v if math.isfinite(v) and v > 0.0 else 0.0
     return Plan([float(p.value) for p in plist], [_PART_INDEX.get(p.part, -1) for p in plist], se,
                 {p.owner: j for j, p in enumerate(plist) if p.name == "B2"},

@@ -27,7 +27,14 @@ and as optional Estimate fields (``accuracy_settings.extras``):
 While the coordinate is still diffuse (mode ``initializing``) the filter's placeholder variance is
 published as it is. Cost: the tangent recursion and the factors are updated once per final sample in
 :meth:`HonestIndicator.observe`; :meth:`HonestIndicator.indicate` multiplies the filter's variances by
-the factors of the latest final sample.
+the factors of the latest final sample. In a steady state the recursion rests (:mod:`.tracker`): it
+wakes for a structure change, a retune, a sample left out or while an excess or an offset the
+self-check found is still material (they are dropped once they fade below 0.1 % of the variance).
+
+Only the standard errors of *learned* values enter u (:mod:`.factors`): a held value (a default, a
+configured value, a motion level the tuner keeps because one channel cannot separate it from its own
+errors) is not an estimate whose error the gains follow from run to run; its SE is the spread of the
+truth about it, over which the expected error is the filter's own. The self-check watches it.
 """
 
 from __future__ import annotations

@@ -303,6 +303,8 @@ class SelfCheck:
             ra, rb, ma, mb, P = a.result, b.result, a.measurement, b.measurement, a.prior
             if ra.diffuse or rb.diffuse or ma.integrated or mb.integrated or P is None or b.prior is None:
                 return []
+            if ma.h.shape != mb.h.shape or P.shape != b.prior.shape or ra.gain.shape != mb.h.shape:
+                return []  # the structure changed between the two samples: not comparable
             r_a = ra.variance - float(ma.h @ P @ ma.h)
             r_b = rb.variance - float(mb.h @ b.prior @ mb.h)
             dh = mb.h - ma.h

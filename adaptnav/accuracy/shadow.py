@@ -56,11 +56,26 @@ from adaptnav.accuracy.parameters import Parameter, StepDerivatives
 from adaptnav.filters.kalman import UpdateResult
 from adaptnav.models.statespace import StateSpaceModel
 
-_NEGLIGIBLE = 1e-12
-"""An excess this small against P is dropped (zero)."""
+_NEGLIGIBLE = 1e-3
+"""An excess (or a mean error's square) this small against P on every state is dropped (zero) once no
+sample has fed it for :data:`_UNFED` predictions (it is fading, not building up): it would widen no
+variance by more than this share, far below what a calibration can resolve, and while it is carried
+the recursion cannot rest (:mod:`.tracker`)."""
+_UNFED = 100
+
+
+def _negligible(second_moment_diagonal: np.ndarray, P: np.ndarray) -> bool:
+    """Whether a second moment with this diagonal is negligible against P on every state."""
+    return bool(np.all(second_moment_diagonal <= _NEGLIGIBLE * np.abs(np.diag(P))))
 _SYMMETRIZE_EVERY = 8
 """Predictions between two symmetrisations of the derivatives (the products round a few ulps
 differently on either side of the diagonal; the updates assume symmetric D)."""
+
+
+def _ratio(old: float, new: float) -> float:
+    """old / new of a parameter's value (1 when either is zero or not finite)."""
+    r = old / new if new != 0.0 else 1.0
+    return r if r > 0.0 and np.isfinite(r) else 1.0
 
 
 class Sensitivities(NamedTuple):
@@ -108,6 +123,8 @@ class GroupShadow:
         self._rate_slots = self.steps.rates
         self._predictions = predictions
         self._eye = np.eye(model.n)
+        self._unfed = 0
+        """Predictions since a sample last fed the excess or the mean error."""
         self._sigma2 = {name: m.sigma2 for name, m in model.measurements.items()}
         self._dsigma2 = {name: np.array([p.dsigma2.get(name, 0.0) for p in self.params])
                          for name in model.measurements}
@@ -153,12 +170,14 @@ class GroupShadow:
         self.D = D
         if self.second.size:
             self.H = (self.H.reshape(-1, n * n) @ kron).reshape(self.H.shape)
+        self._unfed += 1
+        fading = self._unfed >= _UNFED
         if self.X is not None:
             X = (self.X.reshape(1, n * n) @ kron).reshape(n, n)
-            self.X = X if np.abs(X).max() > _NEGLIGIBLE * np.abs(P).max() else None
+            self.X = None if fading and _negligible(np.abs(np.diag(X)), P) else X
         if self.M is not None:
             M = Phi @ self.M
-            self.M = M if float((M * M).max()) > _NEGLIGIBLE * np.abs(P).max() else None
+            self.M = None if fading and _negligible((M * M).max(axis=1), P) else M
         self.t = t
 
     def update(self, sensor: str, result: UpdateResult, nominal: bool = True, excess: float = 0.0,
@@ -194,6 +213,8 @@ class GroupShadow:
         self.D = D
         if nominal:
             self.P = A @ self.P @ AT + r * KK
+        if excess > 0.0 or offset is not None:
+            self._unfed = 0
         if self.X is not None or excess > 0.0:
             X = (A @ self.X @ AT) if self.X is not None else np.zeros_like(KK)
             if excess > 0.0:
@@ -239,8 +260,10 @@ class GroupShadow:
     # -- structure -----------------------------------------------------------------------------------
     def remodel(self, model: StateSpaceModel, params: Sequence[Parameter], second: Sequence[int] = ()) -> GroupShadow:
         """The shadow of the same filter after it switched to ``model`` (``set_model``): states both
-        models have keep their P and D (for the parameters both have), new states start from the
-        priors, removed states are marginalised out."""
+        models have keep their P and their derivatives in the logarithm of each parameter both have
+        (theta D and theta^2 H: the part of P due to each source, so that Euler's sum stays P when a
+        retune changes the values, :mod:`.parameters`), new states start from the priors, removed
+        states are marginalised out."""
         old = {name: i for i, name in enumerate(self.model.states)}
         pairs = [(i, old[name]) for i, name in enumerate(model.states) if name in old]
         new_ix = np.array([p[0] for p in pairs], dtype=int)
@@ -249,11 +272,12 @@ class GroupShadow:
         P = model.P0.copy()
         P[keep_new] = self.P[keep_old]
         previous = {p.key: j for j, p in enumerate(self.params)}
+        ratio = {p.key: _ratio(self.params[previous[p.key]].value, p.value) for p in params if p.key in previous}
         D = np.zeros((len(params), model.n, model.n))
         for j, p in enumerate(params):
             D[j] = p.dP0
             k = previous.get(p.key)
-            D[j][keep_new] = self.D[k][keep_old] if k is not None else 0.0
+            D[j][keep_new] = self.D[k][keep_old] * ratio[p.key] if k is not None else 0.0
         X = None
         if self.X is not None:
             X = np.zeros((model.n, model.n))
@@ -267,7 +291,7 @@ class GroupShadow:
         for k, j in enumerate(shadow.second.tolist()):
             old_k = carried.get(params[j].key)
             if old_k is not None:
-                shadow.H[k][keep_new] = self.H[old_k][keep_old]
+                shadow.H[k][keep_new] = self.H[old_k][keep_old] * ratio[params[j].key] ** 2
         return shadow
 
     # -- what it says ----------------------------------------------------------------------------------

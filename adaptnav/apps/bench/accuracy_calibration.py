@@ -7,10 +7,12 @@ the filter's own covariance (``covariance``) and with the honest indicator (``ho
 true parameters and with emulated learned ones (values drawn as a learned estimate's, with their
 standard errors); the honest indicator with wrong fixed parameters (sigma2 and B2 a quarter of the
 truth); adaptnav learning every parameter with its self-tuner from no knowledge (when installed),
-with each indicator; and the peers a user picks today with the same wrong parameters: a Kalman filter
-that keeps them, and Sage-Husa, which adapts the white noise. Per segment (steady, learning, switch, fault,
-recovery, drift; :mod:`adaptnav.evaluation.segments`) the harness gives calibration NEES =
-mean(err^2 / predicted variance) of the position and the share of errors inside the 2-sigma band,
+with each indicator, and with the honest one behind the fault-detection policy ``fdi`` (the intended
+defaults: "adaptnav honest, auto-tuned, fdi"); and the peers a user picks today with the same wrong
+parameters: a Kalman filter that keeps them, and Sage-Husa, which adapts the white noise. Per segment
+(steady, learning, switch, fault, recovery, drift; :mod:`adaptnav.evaluation.segments`) the harness
+gives calibration NEES = mean(err^2 / predicted variance) of the position and the share of errors
+inside the 2-sigma band,
 each with its SE from the effectively independent samples n_eff (Sokal's integrated autocorrelation
 time of err/sigma; errors correlated over the whole run count once per run and axis). Targets: NEES
 in [0.85, 1.2], coverage in [0.93, 0.97]; a cell is "on target" when its interval (figure +- 2 SE)

@@ -8,7 +8,8 @@ persists, it is not redrawn), and their standard errors SE = s(t) theta_hat, whe
 s(t) = s0 sqrt(t0 / max(t, t0)) shrinks like 1/sqrt(samples); values are kept above 5 % of the truth.
 The parameters drawn are every sensor's sigma2 and B2 (when it has one) and the motion's C2 and beta.
 With the self-tuner of :mod:`adaptnav.tuning` installed (``auto``), adaptnav learning every parameter
-itself from no knowledge is a contender too.
+itself from no knowledge is a contender too, with each indicator, and with the honest one behind the
+fault-detection policy (``fdi``): the intended defaults.
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ COVARIANCE_LEARNED = "adaptnav covariance, learned"
 HONEST_WRONG = "adaptnav honest, wrong fixed"
 COVARIANCE_TUNED = "adaptnav covariance, auto-tuned"
 HONEST_TUNED = "adaptnav honest, auto-tuned"
+HONEST_TUNED_FDI = "adaptnav honest, auto-tuned, fdi"
+"""The intended defaults: the self-tuner, the honest indicator and the fault-detection policy."""
 NOMINAL_WRONG = "KF wrong fixed"
 SAGE_HUSA_WRONG = "Sage-Husa"
 
@@ -166,15 +169,18 @@ def no_knowledge(config: EngineConfig) -> EngineConfig:
     return EngineConfig(vehicles={name: VehicleConfig(axes=v.axes) for name, v in config.vehicles.items()})
 
 
-def tuned(name: str, accuracy: str, tuner: str = "auto", settings: AccuracySettings | None = None
-          ) -> h.Contender | None:
+def tuned(name: str, accuracy: str, tuner: str = "auto", settings: AccuracySettings | None = None,
+          structure: str | None = None) -> h.Contender | None:
     """adaptnav learning every parameter with the self-tuner ``tuner`` from no knowledge (as the tuning
-    benchmark and the demo start), or None when this installation has no such tuner."""
+    benchmark and the demo start), with the structure policy ``structure`` (None: the default), or None
+    when this installation has no such tuner or policy."""
+    from adaptnav.structure import POLICIES
     from adaptnav.tuning import TUNERS
 
-    if tuner not in TUNERS:
+    if tuner not in TUNERS or (structure is not None and structure not in POLICIES):
         return None
-    return engine(name, accuracy, lambda setup: no_knowledge(setup.true_config).model_copy(update={"tuning": tuner}),
+    update = {"tuning": tuner} if structure is None else {"tuning": tuner, "structure": structure}
+    return engine(name, accuracy, lambda setup: no_knowledge(setup.true_config).model_copy(update=update),
                   settings)
 
 
@@ -195,6 +201,7 @@ def contenders(settings: AccuracySettings | None = None, with_tuner: bool = True
     if sage_husa is not None:
         out.append(sage_husa)
     if with_tuner:
-        out += [c for c in (tuned(COVARIANCE_TUNED, "covariance"), tuned(HONEST_TUNED, "honest", settings=settings))
+        out += [c for c in (tuned(COVARIANCE_TUNED, "covariance"), tuned(HONEST_TUNED, "honest", settings=settings),
+                            tuned(HONEST_TUNED_FDI, "honest", settings=settings, structure="fdi"))
                 if c is not None]
     return out
