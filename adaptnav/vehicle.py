@@ -351,17 +351,9 @@ class Vehicle:
         already."""
         earlier, later = self.history.take_since(sample.t)
         self._rewind(earlier + later)
-        outputs: list[Output] = []
-        published = self.seq, self.last_estimate, self._next_params_t
-        for e in earlier:
-            outputs += self._retake(e)
-        self.seq, self.last_estimate, self._next_params_t = published
+        outputs = self._retake_all(earlier)
         outputs += self.take(sensor, sample)
-        published = self.seq, self.last_estimate, self._next_params_t
-        for e in later:
-            outputs += self._retake(e)
-        self.seq, self.last_estimate, self._next_params_t = published
-        return outputs
+        return outputs + self._retake_all(later)
 
     def restart(self, t: float, why: str) -> Event:
         """Start the filters again from the priors (the sensors and their bookkeeping stay)."""
@@ -406,8 +398,28 @@ class Vehicle:
         if apply and self._proposal is not None:
             p, self._proposal = self._proposal, None
             t = entries[-1].t if entries else self.bank.t
+            again = self._back_to(p.since) if p.since is not None else []
             outputs += self.set_params(p.motion, dict(p.sensors or {}), t, p.reason or "learned parameters",
                                        "learned", dict(p.se or {}), dict(p.n or {}), p.evidence, Code.LEARNED)
+            outputs += self._retake_all(again)
+        return outputs
+
+    def _back_to(self, since: float) -> list[Entry]:
+        """Go back to before the first sample after ``since`` that the history still holds (a
+        proposal that holds from then on); returns the entries to take again."""
+        earlier, later = self.history.take_since(max(since, self.history.floor))
+        if not later:
+            return earlier
+        self._rewind(earlier + later)
+        return earlier + later
+
+    def _retake_all(self, entries: list[Entry]) -> list[Output]:
+        """Take ``entries`` again (their estimates were published already); what finalising said."""
+        outputs: list[Output] = []
+        published = self.seq, self.last_estimate, self._next_params_t
+        for e in entries:
+            outputs += self._retake(e)
+        self.seq, self.last_estimate, self._next_params_t = published
         return outputs
 
     # -- outputs -----------------------------------------------------------------------------------

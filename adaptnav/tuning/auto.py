@@ -375,7 +375,12 @@ class AutoTuner:
             # settled statistics: no faster than the filter settles (at the start, and after a change,
             # the first estimates are worth having at once)
             interval = max(interval, filter_time_constant(params))
-        return self.policy.propose(estimates, params, t, interval, evidence, urgent=change is not None)
+        proposal = self.policy.propose(estimates, params, t, interval, evidence, urgent=change is not None)
+        if proposal is not None and method == "first guess":
+            # (the samples still in the vehicle's history are taken again with it: a first guess is
+            # worth the most at the very start)
+            proposal = proposal._replace(since=t)
+        return proposal
 
     def _jumped(self, t: float, params: ParamState) -> ParamProposal | None:
         """A sensor's innovations jumped (:class:`~adaptnav.tuning.jump.JumpWatch`): its new level at
