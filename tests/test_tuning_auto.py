@@ -215,3 +215,22 @@ def test_bad_input_never_breaks_the_tuner():
                         assert all(math.isfinite(x) and x >= 0 for x in (*vals, *ses))
             if isinstance(o, Estimate):
                 assert all(math.isfinite(x) and x >= 0 for x in o.var_position)
+
+
+def test_a_frozen_output_is_not_learned_as_a_noiseless_sensor():
+    """structure_stuck: radio2 repeats its last value from 600 to 1200 s. Its noise must not be learned
+    from the repeats (sigma2 would go to zero and the filter would follow the frozen value)."""
+    from adaptnav.config import EngineConfig
+    from adaptnav.engine import Engine
+    from adaptnav.sim import load_scenario, simulate
+    from adaptnav.types import ParamReport
+
+    sim = simulate(load_scenario("structure_stuck"), seed=1)
+    engine = Engine(EngineConfig(tuning="auto"))
+    learned = []
+    for m in sim.messages():
+        if m.topic_kind == "sensor" and m.t < 1200.0:
+            learned += [o.sensors["radio2"]["sigma2"].value for o in engine.feed(m.vehicle, m.sensor, m.payload)
+                        if isinstance(o, ParamReport) and "radio2" in o.sensors]
+    values = [v if isinstance(v, float) else min(v) for v in learned]
+    assert min(values) > 1e5  # the truth is 1e6; learning from the repeats took it to 1e-18

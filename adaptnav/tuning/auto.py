@@ -168,6 +168,9 @@ class AutoTuner:
         """A jump seen and not yet acted on: (sensor, its new sigma2 per axis, samples behind them)."""
         self._seen_t: dict[str, float] = {}
         """sensor -> time of its latest observed sample, used or not (the jump watch's interval)."""
+        self._last_value: dict[str, tuple[float, ...]] = {}
+        """sensor -> its latest used value: a value repeated exactly on every axis is a frozen output,
+        not a draw of its noise, and teaches nothing (learning from it would drive sigma2 to zero)."""
         self._t_now = 0.0
         self.changes: list[tuple[float, float, tuple[str, ...]]] = []
         """Detected changes of a channel's noise level: (time detected, estimated onset, sensors)."""
@@ -197,6 +200,9 @@ class AutoTuner:
             self._watch(sensor, observation, t - seen, params)
         if not observation.used:
             return self._due_proposal(t, params) if self._jump is not None else None
+        if self._last_value.get(sensor) == sample.value:
+            return None
+        self._last_value[sensor] = sample.value
         previous = self._last_t.get(sensor)
         self._last_t[sensor] = t
         if sample.std is not None and previous is not None and len(self.hints.get(sensor, ())) < 32:

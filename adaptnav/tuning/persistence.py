@@ -77,6 +77,7 @@ def snapshot_auto(t: AutoTuner) -> dict:
         "jumps": {k: w.snapshot() for k, w in t.jumps.items()},
         "jump": None if t._jump is None else [t._jump[0], list(t._jump[1]), t._jump[2]],
         "seen_t": t._seen_t,
+        "last_value": {k: list(v) for k, v in t._last_value.items()},
         "limits": {str(a): [[list(k), list(v)] for k, v in lim.items()] for a, lim in t._limits.items()},
     }
 
@@ -128,5 +129,6 @@ def restore_auto(t: AutoTuner, snap: dict) -> None:
     j = snap["jump"]
     t._jump = None if j is None else (j[0], [float(x) for x in j[1]], int(j[2]))
     t._seen_t = {k: float(v) for k, v in snap.get("seen_t", {}).items()}
+    t._last_value = {k: tuple(float(x) for x in v) for k, v in snap.get("last_value", {}).items()}
     t._limits = {int(a): {(k[0], k[1]): Learned(*v) for k, v in lim} for a, lim in snap["limits"].items()}
     t.policy.restore(snap["policy"])
