@@ -156,7 +156,9 @@ def run_load(vehicles: int, duration: float, daemons: int = 1, publishers: int =
 
 
 def offline_rate(vehicles: int = 10, seconds: float = 20.0) -> float:
-    """Samples per second of the one ingest (parse, engine, encode) on this core, no Zenoh."""
+    """Samples per second of the one ingest (parse, engine, encode) on this core, no Zenoh, with the
+    roles ``adaptnav serve`` plays by default."""
+    from adaptnav.config import with_adaptive_roles
     from adaptnav.wire.ingest import Ingest
 
     payloads = []
@@ -167,7 +169,7 @@ def offline_rate(vehicles: int = 10, seconds: float = 20.0) -> float:
                 value = [10.0 * (t - 1000.0), -5.0 * (t - 1000.0)] if kind == "position" else [10.0, -5.0]
                 payloads.append((f"adaptnav/v-{v:03d}/sensor/{name}", json.dumps(
                     {"t": t, "kind": kind, "value": value, "seq": k}).encode(), 0))
-    ingest = Ingest(prefix="adaptnav")
+    ingest = Ingest(with_adaptive_roles(), prefix="adaptnav")
     started = time.perf_counter()
     for i in range(0, len(payloads), 512):
         ingest.receive_many(payloads[i:i + 512])
