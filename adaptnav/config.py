@@ -152,8 +152,10 @@ class EngineConfig(BaseModel):
 
 
 ADAPTIVE_ROLES: dict[str, str] = {"tuning": "auto", "structure": "gate", "accuracy": "honest"}
-"""The roles the commands (``replay``, ``serve``, ``demo``) play unless their configuration names
-others: every parameter learned, the accuracy indication honest. The fault detector (``structure =
+"""The roles ``adaptnav replay`` and ``adaptnav demo`` play unless their configuration names others:
+every parameter learned, the accuracy indication honest (``adaptnav serve`` plays what its
+configuration says, the plain filter by default, so that its capacity holds; the shipped
+``services/adaptnav.toml`` names these roles). The fault detector (``structure =
 "fdi"``) is chosen in the configuration: with the parameters known it finds every fault of the
 structure benchmark, but while they are still being learned it takes some of the learning for faults
 (``adaptnav bench structure``). A library

@@ -25,7 +25,6 @@ import zenoh
 
 from adaptnav.apps.logs import setup_logging
 from adaptnav.apps.serve_config import ServiceConfig, defaults
-from adaptnav.config import with_adaptive_roles
 from adaptnav.engine import Engine
 from adaptnav.io.mcap.recording import RecordingWriter
 from adaptnav.io.statestore import SnapshotStore, default_state_dir
@@ -98,7 +97,7 @@ def build_daemon(config: ServiceConfig, stack: ExitStack) -> Daemon:
     store = None
     if config.state.enabled:
         store = SnapshotStore(config.state.dir or default_state_dir(), name)
-    engine = Engine(with_adaptive_roles(config.engine))
+    engine = Engine(config.engine)
     axes = {vehicle: v.axes for vehicle, v in config.engine.vehicles.items() if v.axes}
     rerun = None
     if config.rerun.rrd or config.rerun.url:

@@ -36,6 +36,7 @@ from adaptnav.apps.bench.service.measure import (
     workdir,
 )
 from adaptnav.apps.bench.service.schedule import SENSORS
+from adaptnav.config import ADAPTIVE_ROLES, EngineConfig, with_adaptive_roles
 
 P99_TARGET_MS = 10.0
 RATE_HZ = 100.0
@@ -155,10 +156,9 @@ def run_load(vehicles: int, duration: float, daemons: int = 1, publishers: int =
             state.cleanup()
 
 
-def offline_rate(vehicles: int = 10, seconds: float = 20.0) -> float:
+def offline_rate(vehicles: int = 10, seconds: float = 20.0, config: EngineConfig | None = None) -> float:
     """Samples per second of the one ingest (parse, engine, encode) on this core, no Zenoh, with the
-    roles ``adaptnav serve`` plays by default."""
-    from adaptnav.config import with_adaptive_roles
+    roles ``adaptnav serve`` plays by default (``config``: others)."""
     from adaptnav.wire.ingest import Ingest
 
     payloads = []
@@ -169,7 +169,7 @@ def offline_rate(vehicles: int = 10, seconds: float = 20.0) -> float:
                 value = [10.0 * (t - 1000.0), -5.0 * (t - 1000.0)] if kind == "position" else [10.0, -5.0]
                 payloads.append((f"adaptnav/v-{v:03d}/sensor/{name}", json.dumps(
                     {"t": t, "kind": kind, "value": value, "seq": k}).encode(), 0))
-    ingest = Ingest(with_adaptive_roles(), prefix="adaptnav")
+    ingest = Ingest(config, prefix="adaptnav")
     started = time.perf_counter()
     for i in range(0, len(payloads), 512):
         ingest.receive_many(payloads[i:i + 512])
@@ -334,6 +334,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"machine: {os.cpu_count()} cores, load average {' '.join(f'{x:.2f}' for x in os.getloadavg())} at start")
     base = offline_rate(seconds=5.0 if quick else 20.0)
     print(f"\noffline ingest on one core (parse + engine + encode, no Zenoh): {base:.0f} samples/s")
+    adaptive = offline_rate(seconds=2.0, config=with_adaptive_roles())
+    roles = ", ".join(ADAPTIVE_ROLES.values())
+    print(f"  the same with the roles replay plays and services/adaptnav.toml names ({roles}): "
+          f"{adaptive:.0f} samples/s ({adaptive / base:.2f} x); the daemon's capacity scales with it")
 
     print("\n1. sustained load: 10 vehicles x 3 sensors x 100 Hz (3000 samples/s)")
     load = run_load(10, 10.0 if quick else 60.0)
