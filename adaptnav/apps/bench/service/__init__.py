@@ -334,7 +334,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"machine: {os.cpu_count()} cores, load average {' '.join(f'{x:.2f}' for x in os.getloadavg())} at start")
     base = offline_rate(seconds=5.0 if quick else 20.0)
     print(f"\noffline ingest on one core (parse + engine + encode, no Zenoh): {base:.0f} samples/s")
-    adaptive = offline_rate(seconds=2.0, config=with_adaptive_roles())
+    adaptive = offline_rate(config=with_adaptive_roles())
     roles = ", ".join(ADAPTIVE_ROLES.values())
     print(f"  the same with the roles replay plays and services/adaptnav.toml names ({roles}): "
           f"{adaptive:.0f} samples/s ({adaptive / base:.2f} x); the daemon's capacity scales with it")
