@@ -24,10 +24,10 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from adaptnav.accuracy.settings import AccuracySettings
 from adaptnav.models.params import MotionParams, SensorParams, default_sensor
-from adaptnav.structure.settings import StructureSettings
-from adaptnav.tuning.settings import TuningSettings
+from adaptnav.settings.accuracy import AccuracySettings
+from adaptnav.settings.structure import StructureSettings
+from adaptnav.settings.tuning import TuningSettings
 
 
 class VehicleConfig(BaseModel):

@@ -11,12 +11,12 @@ import pytest
 
 from adaptnav.accuracy.forecast import Forecast, continuous_form, restrict
 from adaptnav.accuracy.formulas import DeadReckoningClock, dead_reckoning_variance, memory_variance
-from adaptnav.accuracy.settings import AccuracySettings
 from adaptnav.engine import Engine
 from adaptnav.filters.kalman import ContinuousDiscreteKF
 from adaptnav.filters.measurement import innovate
 from adaptnav.models.assembly import assemble
 from adaptnav.models.params import MotionParams, SensorParams
+from adaptnav.settings.accuracy import AccuracySettings
 from adaptnav.sim import load_scenario, simulate
 from adaptnav.types import Code, Estimate, Event, EventType
 

@@ -15,9 +15,9 @@ import math
 import pytest
 
 from adaptnav.accuracy import INDICATORS, HonestIndicator
-from adaptnav.accuracy.settings import AccuracySettings
 from adaptnav.engine import Engine
 from adaptnav.models.state import MOTION
+from adaptnav.settings.accuracy import AccuracySettings
 from adaptnav.sim import load_scenario, simulate
 from adaptnav.types import Code, Estimate
 from adaptnav.wire.encode import encode_estimate

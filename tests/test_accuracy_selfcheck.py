@@ -183,7 +183,7 @@ factor = 4.0
     assert pair[0].evidence["pair"] == ["a", "b"]
     assert not [e for e in events if e.t < 600.0]
     # the pair's predicted variance: twice the per-sample noise, the coordinate cancels
-    from adaptnav.accuracy.settings import AccuracySettings
+    from adaptnav.settings.accuracy import AccuracySettings
 
     threshold = chi2.ppf(1 - AccuracySettings().self_check_alpha, 100)
     assert pair[0].evidence["threshold"] == pytest.approx(threshold, rel=1e-9)

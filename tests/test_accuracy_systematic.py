@@ -16,7 +16,6 @@ from accuracy_oracles import actual_error, periodic
 
 from adaptnav.accuracy.factors import group_factors, make_plan
 from adaptnav.accuracy.parameters import parameters
-from adaptnav.accuracy.settings import AccuracySettings, SystematicSource
 from adaptnav.accuracy.shadow import GroupShadow
 from adaptnav.accuracy.systematic import AuxiliaryB2, B2Value, InitialSegmentB2, PriorB2
 from adaptnav.engine import Engine
@@ -24,6 +23,7 @@ from adaptnav.filters.kalman import ContinuousDiscreteKF
 from adaptnav.models.assembly import assemble
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.models.state import ParamState
+from adaptnav.settings.accuracy import AccuracySettings, SystematicSource
 from adaptnav.sim import parse_scenario, simulate
 from adaptnav.types import Estimate
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from adaptnav.engine import Engine
+from adaptnav.settings.structure import ScheduledSwitch, StructureSettings
 from adaptnav.sim import load_scenario, simulate
-from adaptnav.structure.settings import ScheduledSwitch, StructureSettings
 from adaptnav.types import Code, Command, Estimate, Event, EventType, Mode, SensorSample
 from adaptnav.wire.encode import encode_output
 

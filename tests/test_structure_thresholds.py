@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from adaptnav.settings.structure import StructureSettings
 from adaptnav.structure import thresholds as th
 from adaptnav.structure.detectors import cusum, scale, window
-from adaptnav.structure.settings import StructureSettings
 from adaptnav.structure.watch import derive
 
 

@@ -8,9 +8,9 @@ import math
 
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.models.state import ParamState
+from adaptnav.settings.tuning import TuningSettings
 from adaptnav.tuning.estimates import Learned
 from adaptnav.tuning.policy import RetunePolicy
-from adaptnav.tuning.settings import TuningSettings
 
 
 def _params(source: str, sigma2: float = 1e6) -> ParamState:

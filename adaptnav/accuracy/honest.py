@@ -47,12 +47,12 @@ import numpy as np
 from adaptnav.accuracy.factors import PARTS, AxisFactors, Plan, group_factors, make_plan
 from adaptnav.accuracy.seam import Indication
 from adaptnav.accuracy.selfcheck import SelfCheck
-from adaptnav.accuracy.settings import AccuracySettings
 from adaptnav.accuracy.systematic import B2Value, SystematicSources
 from adaptnav.accuracy.tolerance import ToleranceMonitor
 from adaptnav.accuracy.tracker import FilterShadows
 from adaptnav.filters.bank import FilterBank
 from adaptnav.models.state import ParamState
+from adaptnav.settings.accuracy import AccuracySettings
 from adaptnav.tuning.seam import Observation
 from adaptnav.types import Event, Mode
 

@@ -24,11 +24,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from adaptnav.accuracy.settings import SystematicSource
 from adaptnav.filters.kalman import ContinuousDiscreteKF
 from adaptnav.models.assembly import assemble
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.models.state import ParamState
+from adaptnav.settings.accuracy import SystematicSource
 
 
 class B2Value(NamedTuple):
@@ -187,7 +187,7 @@ class FixResiduals:
 
 
 class SystematicSources:
-    """The configured B^2 source of each sensor (:class:`~adaptnav.accuracy.settings.SystematicSource`),
+    """The configured B^2 source of each sensor (:class:`~adaptnav.settings.accuracy.SystematicSource`),
     fed with the final samples."""
 
     def __init__(self, specs: Mapping[str, SystematicSource]) -> None:

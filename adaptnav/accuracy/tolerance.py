@@ -18,9 +18,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from adaptnav.accuracy.forecast import Forecast, continuous_form, restrict
-from adaptnav.accuracy.settings import AccuracySettings
 from adaptnav.accuracy.shadow import GroupShadow
 from adaptnav.models.state import ParamState
+from adaptnav.settings.accuracy import AccuracySettings
 from adaptnav.tuning.seam import Observation
 from adaptnav.types import Code, Event, EventType, Mode
 

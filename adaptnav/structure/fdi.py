@@ -38,12 +38,12 @@ from typing import TYPE_CHECKING, Any
 
 from adaptnav.filters.kalman import Innovation
 from adaptnav.models.params import MotionParams, SensorParams
+from adaptnav.settings.structure import ScheduledSwitch, StructureSettings
 from adaptnav.structure import plain
 from adaptnav.structure.detectors import cusum, scale, stuck, timing, window
 from adaptnav.structure.pairs import PairAlarm, PairMonitor, pair_key
 from adaptnav.structure.policy import USE, Decision, Verdict
 from adaptnav.structure.presence import Presence, SensorTrack
-from adaptnav.structure.settings import ScheduledSwitch, StructureSettings
 from adaptnav.structure.vote import Conflict, Isolation, vote
 from adaptnav.structure.watch import SensorWatch, Signal, Thresholds, conflict_margin, fresh_signal
 from adaptnav.types import Code, Event, EventType, Mode, SensorSample

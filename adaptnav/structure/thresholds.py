@@ -1,7 +1,7 @@
 """Test thresholds derived from a stated false-alarm rate, never hand-set sigmas.
 
 The configuration states how many false alarms per hour a sensor may raise
-(:attr:`~adaptnav.structure.settings.StructureSettings.false_alarms_per_hour`, default 0.1: fewer
+(:attr:`~adaptnav.settings.structure.StructureSettings.false_alarms_per_hour`, default 0.1: fewer
 than one per 10 hours). That rate is shared among the tests (:data:`BUDGET`), and each test's
 threshold follows from its share and from the sample rate of the stream it watches:
 

@@ -11,9 +11,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
+from adaptnav.settings.structure import StructureSettings
 from adaptnav.structure import thresholds as th
 from adaptnav.structure.detectors import cusum, scale, stuck, window
-from adaptnav.structure.settings import StructureSettings
 from adaptnav.types import Event
 
 

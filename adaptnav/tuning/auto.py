@@ -35,6 +35,7 @@ import numpy as np
 
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.models.state import MOTION, ParamState
+from adaptnav.settings.tuning import TuningSettings
 from adaptnav.tuning.channels import ChannelSet
 from adaptnav.tuning.estimates import Estimates, Key, Learned, pooled
 from adaptnav.tuning.fitting import (
@@ -53,7 +54,6 @@ from adaptnav.tuning.jump import JumpWatch
 from adaptnav.tuning.matching import InnovationMatching
 from adaptnav.tuning.policy import RetunePolicy
 from adaptnav.tuning.seam import Observation, ParamProposal
-from adaptnav.tuning.settings import TuningSettings
 from adaptnav.tuning.spectra import Channel
 from adaptnav.tuning.start import MIN_RESIDUALS, Guess, OwnRateResiduals, first_guess
 from adaptnav.tuning.whittle import FitResult

@@ -26,9 +26,9 @@ from typing import Any
 
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.models.state import MOTION, ParamState
+from adaptnav.settings.tuning import TuningSettings
 from adaptnav.tuning.estimates import Estimates, Key, Learned, pooled
 from adaptnav.tuning.seam import ParamProposal
-from adaptnav.tuning.settings import TuningSettings
 
 DEFAULT_Z = {"sigma2": 1.0, "q": 2.0}
 """The significance (in SE) that replaces a kind's default value (source "prior", nobody configured or

@@ -20,9 +20,9 @@ import math
 from typing import TYPE_CHECKING
 
 from adaptnav.models.state import ParamState
+from adaptnav.settings.tuning import TuningSettings
 from adaptnav.tuning.detector import DetectorChain
 from adaptnav.tuning.seam import Observation, ParamProposal
-from adaptnav.tuning.settings import TuningSettings
 
 if TYPE_CHECKING:
     from adaptnav.config import EngineConfig

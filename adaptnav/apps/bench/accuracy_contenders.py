@@ -20,12 +20,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adaptnav.accuracy.settings import AccuracySettings
 from adaptnav.apps.bench import harness as h
 from adaptnav.config import EngineConfig, VehicleConfig
 from adaptnav.engine import Engine
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.models.state import MOTION
+from adaptnav.settings.accuracy import AccuracySettings
 from adaptnav.types import Code, Command, Output, SensorSample
 
 HONEST = "adaptnav honest"

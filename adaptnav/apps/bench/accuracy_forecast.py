@@ -25,10 +25,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from adaptnav.accuracy.settings import AccuracySettings
 from adaptnav.apps.bench import harness as h
 from adaptnav.apps.bench.accuracy_contenders import EmulatedLearning, LearningSchedule, with_accuracy
 from adaptnav.engine import Engine
+from adaptnav.settings.accuracy import AccuracySettings
 from adaptnav.sim import simulate
 from adaptnav.sim.timeline import NS
 from adaptnav.types import Code, Estimate, Event, EventType

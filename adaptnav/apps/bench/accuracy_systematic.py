@@ -23,11 +23,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adaptnav.accuracy.settings import AccuracySettings, SystematicSource
 from adaptnav.apps.bench import harness as h
 from adaptnav.apps.bench.accuracy_contenders import with_accuracy
 from adaptnav.config import EngineConfig, VehicleConfig
 from adaptnav.engine import Engine
+from adaptnav.settings.accuracy import AccuracySettings, SystematicSource
 from adaptnav.sim import Scenario, simulate
 from adaptnav.sim.timeline import NS
 from adaptnav.types import Estimate

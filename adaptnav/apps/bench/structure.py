@@ -29,9 +29,9 @@ from adaptnav.apps.bench.structure_metrics import (
     switch_times,
     worst_excursion,
 )
+from adaptnav.settings.structure import StructureSettings
 from adaptnav.sim import simulate
 from adaptnav.sim.timeline import NS
-from adaptnav.structure.settings import StructureSettings
 
 FDI = "adaptnav fdi"
 GATE = "adaptnav gate (today)"

@@ -13,9 +13,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from adaptnav.config import EngineConfig
+from adaptnav.settings.structure import ScheduledSwitch, StructureSettings
 from adaptnav.sim import Scenario, load_scenario
 from adaptnav.sim.scenario import Dropout
-from adaptnav.structure.settings import ScheduledSwitch, StructureSettings
 from adaptnav.types import Code, EventType
 
 NOTICED = {
