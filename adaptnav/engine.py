@@ -35,6 +35,12 @@ from adaptnav.vehicle import Vehicle
 
 ENGINE_SNAPSHOT_VERSION = 1
 
+TIME_RESOLUTION = 1e-9
+"""Two samples of one sensor closer than this (s: the nanosecond of the recordings' and Zenoh's
+timestamps) are not in increasing time: a white noise over such an interval has a per-sample variance
+sigma2 / dt beyond floating point."""
+
+
 
 class Engine:
     """All vehicles' estimators behind one pure interface."""
@@ -99,8 +105,9 @@ class Engine:
         if track is None:
             if len(v.presence.tracks) >= limits.max_sensors:
                 return Code.SENSOR_LIMIT, f"already {len(v.presence.tracks)} sensors, the limit"
-        elif track.last_t is not None and not sample.t > track.last_t:
-            return Code.NOT_INCREASING, f"t={sample.t!r} not after the sensor's previous sample t={track.last_t!r}"
+        elif track.last_t is not None and not sample.t - track.last_t >= TIME_RESOLUTION:
+            return Code.NOT_INCREASING, (f"t={sample.t!r} not after the sensor's previous sample "
+                                         f"t={track.last_t!r} (by {TIME_RESOLUTION:g} s at least)")
         clock, clock_receive = self._clock.get(name, (None, None))
         if clock is not None and receive_t is not None and clock_receive is not None:
             lead = sample.t - clock - max(receive_t - clock_receive, 0.0)

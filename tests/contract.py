@@ -102,7 +102,7 @@ def wire_contract_problems(input_path, output_path):
             continue
         vehicle = (match["prefix"], match["vehicle"])
         parsed = _sample_t_and_axes(data) if re.fullmatch(_NAME, match["sensor"]) else None
-        if parsed is not None and parsed[0] > last_t.get(key, -math.inf) and axes.setdefault(
+        if parsed is not None and parsed[0] - last_t.get(key, -math.inf) >= 1e-9 and axes.setdefault(
                 vehicle, parsed[1]) == parsed[1]:
             last_t[key] = parsed[0]
             expected[vehicle][(round(parsed[0], 9), log_time)] += 1

@@ -362,3 +362,17 @@ def test_absurd_magnitudes_are_rejected_and_the_filter_stays_finite():
     (est,) = _estimates(e.feed("v1", "p", SensorSample(5.0, "position", (9e9,))))
     assert all(math.isfinite(x) for x in (*est.position, *est.var_position, *est.velocity, *est.var_velocity))
     assert e.feed("v1", "v", SensorSample(5.0, "velocity", (2e6,)))[0].code == "value_implausible"
+
+
+def test_samples_closer_than_the_timestamps_resolution_are_not_increasing():
+    """A white noise over a subnormal interval has an infinite per-sample variance (sigma2 / dt): such
+    a sample is rejected, and nothing non-finite reaches an estimate."""
+    engine = Engine(EngineConfig())
+    first = engine.feed("v", "gps", SensorSample(t=0.0, kind="position", value=(1.0,)))
+    assert any(isinstance(o, Estimate) for o in first)
+    for t in (2.225073858507203e-309, 5e-324, 0.5e-9):
+        out = engine.feed("v", "gps", SensorSample(t=t, kind="position", value=(2.0,)))
+        assert [(o.type, o.code) for o in out] == [("input_rejected", "not_increasing")]
+    out = engine.feed("v", "gps", SensorSample(t=1e-9, kind="position", value=(3.0,)))
+    estimate = next(o for o in out if isinstance(o, Estimate))
+    assert all(math.isfinite(x) for x in (*estimate.position, *estimate.var_position, *estimate.velocity))
