@@ -21,11 +21,11 @@ import math
 
 import numpy as np
 from accuracy_oracles import actual_error, periodic
+from accuracy_runs import shadow_after_schedule
 
 from adaptnav.accuracy.factors import group_factors, make_plan
 from adaptnav.accuracy.parameters import parameters
 from adaptnav.accuracy.shadow import GroupShadow
-from adaptnav.filters.kalman import ContinuousDiscreteKF
 from adaptnav.models.assembly import assemble
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.models.state import MOTION, ParamState
@@ -42,22 +42,6 @@ SE = {(MOTION, "C2"): (RELATIVE_SE * HELD_MOTION.C2,),
       **{(n, "B2"): (RELATIVE_SE * p.B2,) for n, p in HELD_SENSORS.items()}}
 
 
-def _shadow_after_schedule(motion: MotionParams, sensors: dict[str, SensorParams], uncertain: list
-                           ) -> tuple[ContinuousDiscreteKF, GroupShadow]:
-    model = assemble(motion, sensors)
-    f = ContinuousDiscreteKF(model, t=0.0)
-    plist = parameters(model, motion, sensors, uncertain)
-    shadow = GroupShadow(model, plist, t=0.0, second=[j for j, p in enumerate(plist) if p.key in uncertain])
-    for t, name in SCHEDULE:
-        m = model.measurements[name]
-        f.predict(t)
-        shadow.predict(t)
-        result = f.update(m.h, np.zeros(1), m.sigma2 / PERIODS[name])
-        shadow.update(name, result, nominal=False)
-        shadow.anchor(f.P)
-    return f, shadow
-
-
 def _factor(shadow: GroupShadow, source: str) -> float:
     """V / P of the position with the SEs of :data:`SE` on values of ``source``."""
     state = ParamState((HELD_MOTION,), {k: (v,) for k, v in HELD_SENSORS.items()}, SE,
@@ -70,7 +54,7 @@ def _truth_ratios() -> np.ndarray:
     """A / P over truths drawn about the held values."""
     rng = np.random.default_rng(31337)
     model = assemble(HELD_MOTION, HELD_SENSORS)
-    f, _ = _shadow_after_schedule(HELD_MOTION, HELD_SENSORS, list(SE))
+    f, _ = shadow_after_schedule(HELD_MOTION, HELD_SENSORS, list(SE), SCHEDULE, PERIODS)
     P = float(f.P[0, 0])
 
     def drawn(value: float) -> float:
@@ -85,7 +69,7 @@ def _truth_ratios() -> np.ndarray:
 
 
 def test_held_values_add_nothing_and_the_filters_variance_is_calibrated_over_their_spread():
-    _, shadow = _shadow_after_schedule(HELD_MOTION, HELD_SENSORS, list(SE))
+    _, shadow = shadow_after_schedule(HELD_MOTION, HELD_SENSORS, list(SE), SCHEDULE, PERIODS)
     held, learned = _factor(shadow, "prior"), _factor(shadow, "learned")
     assert held == 1.0
     assert learned > 1.03  # the same SEs on learned values widen it (by their gains' spread)
@@ -98,7 +82,7 @@ def test_held_values_add_nothing_and_the_filters_variance_is_calibrated_over_the
 
 
 def test_an_undetermined_value_counts_as_held():
-    _, shadow = _shadow_after_schedule(HELD_MOTION, HELD_SENSORS, list(SE))
+    _, shadow = shadow_after_schedule(HELD_MOTION, HELD_SENSORS, list(SE), SCHEDULE, PERIODS)
     wide = {k: (v[0] / RELATIVE_SE,) for k, v in SE.items()}  # SE = the value itself: a flat posterior
     state = ParamState((HELD_MOTION,), {k: (v,) for k, v in HELD_SENSORS.items()}, wide,
                        sources={MOTION: "learned", **{k: "learned" for k in HELD_SENSORS}})
@@ -112,7 +96,7 @@ def test_a_retune_keeps_the_parts_of_the_variance_so_their_euler_sum_stays_the_v
     # After a retune the kept P is the same error; the tangent recursion must keep each source's part
     # theta_j D_j, not D_j (which would mix the new values with derivatives taken at the old ones).
     uncertain = list(SE)
-    f, shadow = _shadow_after_schedule(HELD_MOTION, HELD_SENSORS, uncertain)
+    f, shadow = shadow_after_schedule(HELD_MOTION, HELD_SENSORS, uncertain, SCHEDULE, PERIODS)
 
     def euler(sh: GroupShadow) -> float:
         return sum(p.value * float(sh.D[j][0, 0]) for j, p in enumerate(sh.params) if p.intensity)

@@ -16,12 +16,10 @@ import math
 
 import numpy as np
 from accuracy_oracles import actual_error, periodic
+from accuracy_runs import shadow_after_schedule
 from scipy.stats import norm
 
 from adaptnav.accuracy.factors import group_factors, make_plan
-from adaptnav.accuracy.parameters import parameters
-from adaptnav.accuracy.shadow import GroupShadow
-from adaptnav.filters.kalman import ContinuousDiscreteKF
 from adaptnav.models.assembly import assemble
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.models.state import MOTION, ParamState
@@ -38,18 +36,8 @@ TRUE_SENSORS = {"radio": SensorParams(kind="position", sigma2=1e6, B2=2500.0, ga
 def _published(motion: MotionParams, sensors: dict[str, SensorParams], se: dict) -> tuple[float, float]:
     """The filter's own position variance P and the honest V after the schedule, from the indicator's
     tangent recursion and factors."""
-    model = assemble(motion, sensors)
-    f = ContinuousDiscreteKF(model, t=0.0)
     uncertain = [k for k, v in se.items() if v[0] > 0.0]
-    plist = parameters(model, motion, sensors, uncertain)
-    shadow = GroupShadow(model, plist, t=0.0, second=[j for j, p in enumerate(plist) if p.key in uncertain])
-    for t, name in SCHEDULE:
-        m = model.measurements[name]
-        f.predict(t)
-        shadow.predict(t)
-        result = f.update(m.h, np.zeros(1), m.sigma2 / PERIODS[name])
-        shadow.update(name, result, nominal=False)
-        shadow.anchor(f.P)
+    f, shadow = shadow_after_schedule(motion, sensors, uncertain, SCHEDULE, PERIODS)
     state = ParamState((motion,), {k: (v,) for k, v in sensors.items()}, se,
                        sources={MOTION: "learned", **{k: "learned" for k in sensors}})
     plan = make_plan(shadow.params, (0,), state, True)
