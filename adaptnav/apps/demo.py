@@ -202,12 +202,9 @@ class WebViewer:
             raise RuntimeError(f"the web viewer did not start (ports {grpc_port}, {web_port} taken?)")
 
     def close(self) -> None:
-        self._process.terminate()
-        try:
-            self._process.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            self._process.kill()
-            self._process.wait()
+        from adaptnav.io.rerun.screenshot import stop_process
+
+        stop_process(self._process)
 
 
 def run_demo(args: Namespace) -> int:

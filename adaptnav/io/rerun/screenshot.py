@@ -106,15 +106,20 @@ class HeadlessViewer:
         return self.client.take_screenshot(view_id)
 
     def close(self) -> None:
-        if self._process.poll() is None:
-            self._process.terminate()
-            try:
-                self._process.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self._process.kill()
-                self._process.wait()
+        stop_process(self._process)
         if self._process.stderr is not None:
             self._process.stderr.close()
+
+
+def stop_process(process: subprocess.Popen) -> None:
+    """Stop a viewer process: terminate, and kill it if it has not gone within 10 s."""
+    if process.poll() is None:
+        process.terminate()
+        try:
+            process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
 
 
 def render(rrd: str | os.PathLike[str], png: str | os.PathLike[str], size: tuple[int, int] = (1600, 1000),
