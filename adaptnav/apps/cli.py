@@ -87,10 +87,15 @@ def _replay_arguments(r: argparse.ArgumentParser) -> None:
 
 def _bench(b: argparse.ArgumentParser) -> None:
     b.add_argument("which", nargs="*", default=[],
-                   help="efficiency, throughput, tuning, structure, accuracy, service (default: efficiency "
-                        "and throughput)")
+                   help="efficiency, throughput, tuning, structure, accuracy, service, family (default: "
+                        "efficiency and throughput)")
     b.add_argument("--runs", type=int, default=None, help="Monte Carlo runs per scenario")
     b.add_argument("--quick", action="store_true", help="fewer runs and samples (a smoke test)")
+    b.add_argument("--streams", type=int, default=None, help="family: streams drawn (default 24)")
+    b.add_argument("--split", choices=("test", "train"), default=None,
+                   help="family: held-out seeds (test, the default) or training seeds")
+    b.add_argument("--seed", type=int, default=None, help="family: offset of the first seed within the split")
+    b.add_argument("--offline", action="store_true", help="family: also the offline EM bound (slow)")
 
 
 def _from(module: str) -> Callable[[argparse.ArgumentParser], None]:
