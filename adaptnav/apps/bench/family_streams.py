@@ -50,7 +50,7 @@ DIFFERENT_AXES_SHARE = 0.3
 EVENT_SHARES = {"sigma_step": 0.15, "sigma_ramp": 0.10, "dropout_announced": 0.10,
                 "dropout_unannounced": 0.10, "fault": 0.25}
 FAULTS = ("bias_step", "ramp", "stuck", "noise_burst", "spikes")
-MAX_SAMPLES = 40_000
+MAX_SAMPLES = 20_000
 MIN_DURATION = 1800.0
 
 
