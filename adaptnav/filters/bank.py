@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from adaptnav.filters.consistency import consistent_covariance, steady_covariance
+from adaptnav.filters.consistency import carried_covariance, consistent_covariance, steady_covariance
 from adaptnav.filters.kalman import ContinuousDiscreteKF, FilterMark, Innovation, UpdateResult
 from adaptnav.filters.measurement import innovate, restart_integrator
 from adaptnav.models.assembly import assemble
@@ -32,6 +32,8 @@ class FilterBank:
         self.groups: list[tuple[int, ...]] = [tuple(g) for g in params.groups()]
         self.filters = [ContinuousDiscreteKF(_model(params, g[0]), signals=len(g)) for g in self.groups]
         self._single = len(self.groups) == 1
+        self._before: list[StateSpaceModel] = []
+        """Each filter's model before the last rebuild (for the covariance a retune carries)."""
 
     @property
     def t(self) -> float | None:
@@ -50,17 +52,24 @@ class FilterBank:
                 part = f if len(positions) == len(group) else f.select(positions)
                 groups.append(tuple(group[p] for p in positions))
                 filters.append(part)
+        before = []
         for group, f in zip(groups, filters, strict=True):
+            before.append(f.model)
             f.set_model(_model(params, group[0]))
-        self.groups, self.filters = groups, filters
+        self.groups, self.filters, self._before = groups, filters, before
         self._single = len(groups) == 1
 
     def make_consistent(self, intervals: dict[str, float]) -> None:
         """Raise every filter's covariance to at least the steady state of its model under the
-        sensors' sampling ``intervals`` (after a retune: the mean stays, see :mod:`.consistency`)."""
-        for f in self.filters:
+        sensors' sampling ``intervals`` and, where the model before the retune had the same states and
+        dynamics, to the actual error covariance of the old gains under the new values (after a
+        retune: the mean stays, see :mod:`.consistency`)."""
+        before = self._before if len(self._before) == len(self.filters) else [None] * len(self.filters)
+        for f, old in zip(self.filters, before, strict=True):
             sampled = {name: dt for name, dt in intervals.items() if name in f.model.measurements}
-            f.P = consistent_covariance(f.P, steady_covariance(f.model, sampled, f.P))
+            steady = steady_covariance(f.model, sampled, f.P)
+            carried = carried_covariance(old, f.model, sampled, f.P) if old is not None else None
+            f.P = consistent_covariance(f.P, steady if carried is None else consistent_covariance(steady, carried))
 
     def restart(self) -> None:
         """Start every filter again from the priors of its model."""

@@ -5,7 +5,10 @@ After a large change of a parameter (a sensor's sigma stepping 30x) the kept cov
 computed under the old parameters and is too small: the filter would trust a state that the samples
 before the retune corrupted. :func:`consistent_covariance` raises it, direction by direction, to at
 least the steady-state covariance the new model reaches under the sensors' sampling: the mean stays
-(no jump of the estimate), only its stated uncertainty becomes honest.
+(no jump of the estimate), only its stated uncertainty becomes honest. Where the old and the new
+model share their states and dynamics, :func:`carried_covariance` gives more: the actual error
+covariance of the old filter's gains under the new intensities (always at least the new steady state,
+since the new filter is optimal for them), and the kept covariance is raised to that.
 """
 
 from __future__ import annotations
@@ -28,36 +31,69 @@ def steady_covariance(model: StateSpaceModel, intervals: Mapping[str, float], P:
     """The covariance the filter of ``model`` converges to, from ``P``, when each sensor of
     ``intervals`` samples at its interval (s): the covariance recursion alone, right after the last
     update of a round of the schedule."""
-    steps = DiscretizationCache(model.F, model.Qc)
+    return _schedule_recursion(model, None, intervals, P)[0]
+
+
+def carried_covariance(design: StateSpaceModel, truth: StateSpaceModel, intervals: Mapping[str, float],
+                       P: np.ndarray) -> np.ndarray | None:
+    """The actual error covariance of the filter of ``design`` run to its steady state when the data
+    follow ``truth`` (its gains, the true intensities: P_a = (I - K h) (Phi P_a Phi' + Q_true) (I - K h)'
+    + K r_true K', Joseph form): what the state a retune carries over is really worth under the new
+    values. None when the two models differ in their states or their dynamics F (the error would then
+    depend on the state itself, not only on the noises)."""
+    if design.states != truth.states or not np.array_equal(design.F, truth.F):
+        return None
+    if set(design.measurements) != set(truth.measurements):
+        return None
+    return _schedule_recursion(design, truth, intervals, P)[1]
+
+
+def _schedule_recursion(design: StateSpaceModel, truth: StateSpaceModel | None, intervals: Mapping[str, float],
+                        P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The design filter's covariance recursion over the sensors' schedule until it converges, and
+    (with ``truth``) the actual error covariance of its gains under ``truth``'s noises."""
+    steps = DiscretizationCache(design.F, design.Qc)
+    true_steps = DiscretizationCache(truth.F, truth.Qc) if truth is not None else None
     queue = [(interval, name) for name, interval in sorted(intervals.items()) if interval > 0.0]
     heapq.heapify(queue)
     if not queue:
-        return P
+        return P, P
     longest = max(interval for interval, _ in queue)
-    t, round_end, previous = 0.0, longest, P
+    t, round_end, previous = 0.0, longest, (P, P)
+    actual = P.copy()
     for _ in range(HORIZON_UPDATES):
         t_next, name = heapq.heappop(queue)
         Phi, PhiT, Qd = steps.step(t_next - t)
         P = Phi @ P @ PhiT + Qd
-        m = model.measurements[name]
+        m = design.measurements[name]
         h = m.h
         r = 0.0 if m.integrator is not None else m.sigma2 / intervals[name]
         PH = P @ h
         S = float(h @ PH) + r
+        gain = PH / S if S > 0.0 else np.zeros_like(PH)
         if S > 0.0:
             P = P - np.outer(PH, PH) / S
+        if true_steps is not None and truth is not None:
+            _, _, Qt = true_steps.step(t_next - t)
+            actual = Phi @ actual @ PhiT + Qt
+            mt = truth.measurements[name]
+            rt = 0.0 if mt.integrator is not None else mt.sigma2 / intervals[name]
+            A = np.eye(P.shape[0]) - np.outer(gain, h)
+            actual = A @ actual @ A.T + rt * np.outer(gain, gain)
         if m.integrator is not None:
-            P[m.integrator, :] = 0.0
-            P[:, m.integrator] = 0.0
+            for M in (P, actual):
+                M[m.integrator, :] = 0.0
+                M[:, m.integrator] = 0.0
         P = 0.5 * (P + P.T)
+        actual = 0.5 * (actual + actual.T)
         t = t_next
         heapq.heappush(queue, (t + intervals[name], name))
         if t >= round_end:
-            scale = max(float(np.abs(P).max()), 1e-300)
-            if float(np.abs(P - previous).max()) <= TOLERANCE * scale:
+            if all(float(np.abs(M - M0).max()) <= TOLERANCE * max(float(np.abs(M).max()), 1e-300)
+                   for M, M0 in zip((P, actual), previous, strict=True)):
                 break
-            previous, round_end = P, t + longest
-    return P
+            previous, round_end = (P, actual), t + longest
+    return P, actual
 
 
 def consistent_covariance(P: np.ndarray, steady: np.ndarray) -> np.ndarray:
