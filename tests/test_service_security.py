@@ -5,9 +5,6 @@ estimates, no admin space."""
 from __future__ import annotations
 
 import json
-import shutil
-import socket
-import subprocess
 import threading
 import time
 from collections.abc import Iterator
@@ -15,6 +12,7 @@ from pathlib import Path
 
 import pytest
 import zenoh
+from zenoh_security import client_security, daemon_security, free_port, make_pki, open_client
 
 from adaptnav.engine import Engine
 from adaptnav.io.zenoh.config import check_endpoints, client_config, open_session
@@ -24,47 +22,10 @@ from adaptnav.io.zenoh.security import AuthSettings, SecuritySettings, TlsSettin
 SAMPLE = b'{"t": 1.0, "kind": "position", "value": [1.0]}'
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture(scope="module")
 def pki(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A CA, a daemon certificate for localhost / 127.0.0.1 signed by it, and another CA."""
-    if shutil.which("openssl") is None:
-        pytest.skip("openssl is needed to make the test certificates")
-    d = tmp_path_factory.mktemp("pki")
-
-    def run(*args: str) -> None:
-        subprocess.run(["openssl", *args], cwd=d, check=True, capture_output=True)
-
-    for ca in ("ca", "other-ca"):
-        run("req", "-x509", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes", "-keyout",
-            f"{ca}.key", "-out", f"{ca}.pem", "-days", "2", "-subj", f"/CN=adaptnav test {ca}")
-    run("req", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes", "-keyout", "daemon.key",
-        "-out", "daemon.csr", "-subj", "/CN=localhost")
-    (d / "ext.cnf").write_text("subjectAltName=DNS:localhost,IP:127.0.0.1\nbasicConstraints=CA:FALSE\n"
-                               "keyUsage=digitalSignature\nextendedKeyUsage=serverAuth\n")
-    run("x509", "-req", "-in", "daemon.csr", "-CA", "ca.pem", "-CAkey", "ca.key", "-CAcreateserial", "-out",
-        "daemon.pem", "-days", "2", "-extfile", "ext.cnf")
-    (d / "users.txt").write_text("sensor:sensor-secret\noperator:op-secret\n")
-    for user, password in (("sensor", "sensor-secret"), ("operator", "op-secret"), ("intruder", "guess")):
-        (d / f"{user}.password").write_text(password + "\n")
-    return d
-
-
-def _client(pki: Path, user: str | None, ca: str | None = "ca.pem") -> SecuritySettings:
-    tls = TlsSettings(root_ca=pki / ca) if ca else None
-    auth = AuthSettings(user=user, password_file=pki / f"{user}.password") if user else None
-    return SecuritySettings(tls=tls, auth=auth)
-
-
-def _open(endpoint: str, security: SecuritySettings | None) -> zenoh.Session:
-    config = client_config(endpoint, security)
-    config.insert_json5("connect/timeout_ms", "2000")
-    return open_session(config)
+    """A CA, a daemon certificate for localhost / 127.0.0.1 signed by it, another CA, users."""
+    return make_pki(tmp_path_factory.mktemp("pki"))
 
 
 class Events:
@@ -94,10 +55,8 @@ def _settle(session: zenoh.Session) -> None:
 def tls_daemon(pki: Path) -> Iterator[tuple[Daemon, str]]:
     """A daemon listening on every interface, TLS only, every session authenticated, commands only
     from ``operator``."""
-    security = SecuritySettings(
-        tls=TlsSettings(certificate=pki / "daemon.pem", private_key=pki / "daemon.key"),
-        auth=AuthSettings(users_file=pki / "users.txt"), command_users=("operator",))
-    port = _free_port()
+    security = daemon_security(pki)
+    port = free_port()
     with Daemon(Engine(), f"tls/0.0.0.0:{port}", options=DaemonOptions(security=security)) as daemon:
         yield daemon, f"tls/127.0.0.1:{port}"
 
@@ -118,7 +77,8 @@ def test_listening_off_loopback_needs_tls_or_authentication(pki: Path) -> None:
 
 def test_tls_with_the_right_ca_and_password_is_served(pki: Path, tls_daemon: tuple[Daemon, str]) -> None:
     _daemon, endpoint = tls_daemon
-    with _open(endpoint, _client(pki, "sensor")) as sensor, _open(endpoint, _client(pki, "operator")) as tool:
+    with open_client(endpoint, client_security(pki, "sensor")) as sensor, \
+            open_client(endpoint, client_security(pki, "operator")) as tool:
         events = Events(tool)
         sensor.put("adaptnav/v1/sensor/gps", SAMPLE)
         _settle(tool)
@@ -134,18 +94,19 @@ def test_tls_without_the_ca_or_without_a_known_user_is_refused(pki: Path, tls_da
     _, endpoint = tls_daemon
     # without a CA adaptnav refuses to try (ValueError); with the wrong CA or user Zenoh refuses
     with pytest.raises(ValueError if ca is None else zenoh.ZError):
-        _open(endpoint, _client(pki, user, ca))
+        open_client(endpoint, client_security(pki, user, ca))
 
 
 def test_plain_tcp_is_not_served_by_a_tls_daemon(pki: Path, tls_daemon: tuple[Daemon, str]) -> None:
     _, endpoint = tls_daemon
     with pytest.raises(zenoh.ZError):
-        _open(endpoint.replace("tls/", "tcp/"), SecuritySettings(auth=_client(pki, "sensor").auth))
+        open_client(endpoint.replace("tls/", "tcp/"), SecuritySettings(auth=client_security(pki, "sensor").auth))
 
 
 def test_only_the_command_users_commands_are_taken(pki: Path, tls_daemon: tuple[Daemon, str]) -> None:
     daemon, endpoint = tls_daemon
-    with _open(endpoint, _client(pki, "sensor")) as sensor, _open(endpoint, _client(pki, "operator")) as tool:
+    with open_client(endpoint, client_security(pki, "sensor")) as sensor, \
+            open_client(endpoint, client_security(pki, "operator")) as tool:
         events = Events(tool)
         sensor.put("adaptnav/v1/sensor/gps", SAMPLE)
         _settle(tool)
@@ -159,7 +120,8 @@ def test_only_the_command_users_commands_are_taken(pki: Path, tls_daemon: tuple[
 
 def test_nobody_forges_outputs_or_reads_the_admin_space(pki: Path, tls_daemon: tuple[Daemon, str]) -> None:
     _daemon, endpoint = tls_daemon
-    with _open(endpoint, _client(pki, "sensor")) as forger, _open(endpoint, _client(pki, "operator")) as tool:
+    with open_client(endpoint, client_security(pki, "sensor")) as forger, \
+            open_client(endpoint, client_security(pki, "operator")) as tool:
         events = Events(tool)
         for kind in ("estimate", "params", "event"):
             forger.put(f"adaptnav/v1/{kind}", b'{"forged": true}')
@@ -173,7 +135,7 @@ def test_nobody_forges_outputs_or_reads_the_admin_space(pki: Path, tls_daemon: t
 
 
 def test_loopback_daemon_refuses_forged_estimates_too() -> None:
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     with Daemon(Engine(), endpoint), open_session(client_config(endpoint)) as forger, \
             open_session(client_config(endpoint)) as tool:
         events = Events(tool)
@@ -184,7 +146,7 @@ def test_loopback_daemon_refuses_forged_estimates_too() -> None:
 
 
 def test_command_keys_restrict_which_commands_are_heard() -> None:
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     options = DaemonOptions(command_keys=("adaptnav/v2/command",))
     with Daemon(Engine(), endpoint, options=options) as daemon, open_session(client_config(endpoint)) as tool:
         events = Events(tool)
