@@ -49,12 +49,13 @@ import zenoh
 from adaptnav.engine import Engine
 from adaptnav.io.mcap.recording import RecordingWriter, seconds_to_ns
 from adaptnav.io.statestore import FORMAT, VERSION, BackgroundWriter, SnapshotStore, config_digest, encode
+from adaptnav.io.zenoh.acl import access_control
 from adaptnav.io.zenoh.config import LINK_LEASE_MS, open_session, router_settings
 from adaptnav.io.zenoh.health import HealthMonitor, health_line
 from adaptnav.io.zenoh.inbox import Inbox
 from adaptnav.io.zenoh.loss import SeqTracker
 from adaptnav.io.zenoh.partition import daemon_name, service_key, vehicle_chunks
-from adaptnav.io.zenoh.security import SecuritySettings, access_control, daemon_zenoh_id
+from adaptnav.io.zenoh.security import SecuritySettings, daemon_zenoh_id
 from adaptnav.types import Estimate, SensorSample
 from adaptnav.wire.ingest import Ingest, Published
 from adaptnav.wire.keys import parse_topic, topic

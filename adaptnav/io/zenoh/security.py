@@ -9,14 +9,11 @@ are the trust boundary. Listening anywhere else is an explicit choice that needs
 * **user/password** (Zenoh's ``usrpwd`` authentication): ``users_file`` holds one
   ``user:password`` per line; a session that cannot authenticate is refused at connection time.
 
-On top of that the daemon's router enforces an access-control list (Zenoh ``access_control``),
-built by :func:`access_control`, for every session but its own:
-
-* nobody may publish on the daemon's output keys (``estimate``, ``params``, ``event``) nor on its
-  service keys (``_daemon/...``), nor declare a ``state`` queryable: estimates cannot be forged,
-  except by the peer daemons named in ``trusted_daemons`` / ``trusted_users`` (scale-out);
-* nobody may query the Zenoh admin space (``@/**``; it is also disabled outright);
-* with ``command_users`` set, only those authenticated users may put commands.
+On top of that the daemon's router enforces an access-control list (Zenoh ``access_control``,
+built by :func:`adaptnav.io.zenoh.acl.access_control`) for every session but its own: deny unless
+allowed, so that nobody but the daemon and the peer daemons named in ``trusted_daemons`` /
+``trusted_users`` publishes outputs or answers queries, whatever key expression they use; with
+``command_users`` set, only those authenticated users may put commands.
 
 Nothing here evaluates input: settings are plain values validated by pydantic, passwords are
 read from files and never logged.
@@ -147,49 +144,3 @@ def daemon_zenoh_id(name: str) -> str:
     daemons can be named in ``trusted_daemons`` and a restarted daemon keeps its id."""
     digest = hashlib.sha256(f"adaptnav-daemon/{name}".encode()).hexdigest()[:32]
     return digest.lstrip("0") or "1"  # Zenoh refuses leading zeros
-
-
-def access_control(prefix: str, security: SecuritySettings | None,
-                   command_keys: tuple[str, ...] = ()) -> dict[str, Any]:
-    """The Zenoh ``access_control`` section of the daemon's router (see the module docstring).
-
-    Rules apply to what *enters* the router from other sessions (``ingress``); the daemon's own
-    publications are local to it. A specific ``allow`` (trusted peers, command users) takes
-    precedence over the catch-all ``deny``, as Zenoh evaluates them."""
-    security = security or SecuritySettings()
-    outputs = [f"{prefix}/*/{kind}" for kind in OUTPUT_KINDS] + [f"{prefix}/{SERVICE_CHUNK}/**"]
-    rules: list[dict[str, Any]] = [
-        {"id": "no_forged_outputs", "messages": ["put", "delete"], "flows": ["ingress"], "permission": "deny",
-         "key_exprs": outputs},
-        {"id": "no_foreign_service", "messages": ["declare_queryable", "liveliness_token"], "flows": ["ingress"],
-         "permission": "deny", "key_exprs": [f"{prefix}/*/state", f"{prefix}/{SERVICE_CHUNK}/**"]},
-        {"id": "no_admin_space", "messages": ["query"], "flows": ["ingress"], "permission": "deny",
-         "key_exprs": ["@/**"]},
-    ]
-    subjects: list[dict[str, Any]] = [{"id": "everyone"}]
-    policies: list[dict[str, Any]] = [
-        {"rules": ["no_forged_outputs", "no_foreign_service", "no_admin_space"], "subjects": ["everyone"]},
-    ]
-    peers: dict[str, Any] = {}
-    if security.trusted_daemons:
-        peers["zids"] = [daemon_zenoh_id(name) for name in security.trusted_daemons]
-    if security.trusted_users:
-        peers["usernames"] = list(security.trusted_users)
-    if peers:
-        rules.append({"id": "peer_daemons", "messages": ["put", "delete", "declare_queryable", "liveliness_token"],
-                      "flows": ["ingress"], "permission": "allow",
-                      "key_exprs": [*outputs, f"{prefix}/*/state"]})
-        for i, (field, values) in enumerate(peers.items()):
-            subjects.append({"id": f"peers{i}", field: values})
-            policies.append({"rules": ["peer_daemons"], "subjects": [f"peers{i}"]})
-    if security.command_users:
-        keys = list(command_keys) or [f"{prefix}/*/command"]
-        rules.append({"id": "no_commands", "messages": ["put", "delete"], "flows": ["ingress"], "permission": "deny",
-                      "key_exprs": keys})
-        rules.append({"id": "commands", "messages": ["put"], "flows": ["ingress"], "permission": "allow",
-                      "key_exprs": keys})
-        subjects.append({"id": "operators", "usernames": list(security.command_users)})
-        policies[0]["rules"].append("no_commands")
-        policies.append({"rules": ["commands"], "subjects": ["operators"]})
-    return {"enabled": True, "default_permission": "allow", "rules": rules, "subjects": subjects,
-            "policies": policies}
