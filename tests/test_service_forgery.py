@@ -22,7 +22,10 @@ import zenoh
 from zenoh_security import client_security, client_toml, daemon_security, free_port, make_pki, open_client
 
 from adaptnav.apps.cli import main
+from adaptnav.apps.record import Recorder
 from adaptnav.engine import Engine
+from adaptnav.io.zenoh import daemon as daemon_module
+from adaptnav.io.zenoh.collector import EstimateCollector
 from adaptnav.io.zenoh.daemon import Daemon, DaemonOptions
 from adaptnav.io.zenoh.security import SecuritySettings
 
@@ -129,3 +132,37 @@ def test_a_forged_queryable_does_not_answer_state(served: dict[str, Served], con
     assert code == 0
     assert [r.get("daemon") for r in replies] == ["adaptnavd"]
     assert not [r for r in replies if r.get("forged")]
+
+
+@pytest.fixture(scope="module")
+def unguarded() -> Iterator[Served]:
+    """A daemon whose router has no access control: only the clients' own checks stand."""
+    port = free_port()
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(daemon_module, "access_control", lambda *_args: {"enabled": False})
+        daemon = Daemon(Engine(), f"tcp/127.0.0.1:{port}")
+    with daemon:
+        yield Served(daemon, f"tcp/127.0.0.1:{port}", None)
+
+
+def test_clients_drop_what_a_daemon_did_not_send(unguarded: Served, tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    s = unguarded
+    recorder = Recorder(str(tmp_path / "rec.mcap"), s.endpoint, ["adaptnav/**"])
+    try:
+        with EstimateCollector(s.endpoint, "adaptnav") as collector, open_client(s.endpoint, None) as forger:
+            raw = Raw(collector.session)
+            queryable = forger.declare_queryable("**", lambda q: q.reply("adaptnav/aircraft/state", FORGED))
+            _settle(forger)
+            forger.put("adaptnav/aircraft/sensor/gps", SAMPLE % 1)
+            for key in ("adaptnav/**", "adaptnav/aircraft/estimate", "adaptnav/aircraft/event"):
+                forger.put(key, FORGED)
+            _settle(forger)
+            code, replies = _state(s, "operator", capsys)
+            queryable.undeclare()
+            assert len(raw.forged()) >= 3  # nothing in the router stopped them
+            assert len(collector.estimates) == 1 and collector.forged >= 3
+    finally:
+        recorder.stop()
+    assert code == 0 and [r.get("daemon") for r in replies] == ["adaptnavd"]
+    assert recorder.counts["estimate"] == 1 and recorder.forged >= 3

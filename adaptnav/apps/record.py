@@ -3,7 +3,8 @@
 A Zenoh client subscribes ``<prefix>/**`` (or the ``--key`` expressions) and records every message
 on a wire-v1 key that carries one (sensor, command, estimate, params, event, truth) with
 ``log_time`` = receive time and ``publish_time`` = the message's own ``t`` (the receive time when it
-has none), as wire-v1 asks of a recorded live stream. The subscriber callback only enqueues; one
+has none), as wire-v1 asks of a recorded live stream. Outputs that no daemon sent are dropped and
+counted (:class:`~adaptnav.io.zenoh.origin.DaemonOrigins`). The subscriber callback only enqueues; one
 thread writes. The recording is crash-safe: it is made complete at least every
 ``--flush-interval`` seconds (:class:`~adaptnav.io.mcap.recording.RecordingWriter`), so a recorder
 killed with SIGKILL leaves a file that every MCAP reader and ``adaptnav replay`` read up to the
@@ -20,10 +21,14 @@ import threading
 import time
 from collections import Counter
 from types import FrameType
+from typing import TYPE_CHECKING
 
 import msgspec
 
 from adaptnav.apps.client_options import add_client_arguments, client_settings
+
+if TYPE_CHECKING:
+    import zenoh
 
 log = logging.getLogger("adaptnav.record")
 
@@ -68,10 +73,12 @@ class Recorder:
     """Subscribes and writes (see the module docstring); :meth:`stop` finishes the file."""
 
     def __init__(self, output: str, connect: str, keys: list[str], security: object = None,
-                 flush_interval_s: float = 1.0, fsync: bool = False, queue_size: int = 100_000) -> None:
+                 flush_interval_s: float = 1.0, fsync: bool = False, queue_size: int = 100_000,
+                 prefix: str = "adaptnav") -> None:
         from adaptnav.io.mcap.recording import RecordingWriter
         from adaptnav.io.zenoh.config import client_config, open_session
         from adaptnav.io.zenoh.inbox import Inbox
+        from adaptnav.io.zenoh.origin import DaemonOrigins
 
         self.counts: Counter[str] = Counter()
         self.skipped = 0
@@ -82,12 +89,20 @@ class Recorder:
         except BaseException:
             self._writer.close()
             raise
+        self.origins = DaemonOrigins(self._session, prefix)
         self._thread = threading.Thread(target=self._write, name="adaptnav-recorder", daemon=True)
         self._thread.start()
         self._subscribers = [self._session.declare_subscriber(key, self._on_sample) for key in keys]
 
-    def _on_sample(self, sample: object) -> None:
-        self._inbox.put((str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))  # type: ignore[attr-defined]
+    @property
+    def forged(self) -> int:
+        """Outputs not recorded because no daemon sent them."""
+        return self.origins.forged
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        if not self.origins.accepts(sample):
+            return
+        self._inbox.put((str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
 
     def _write(self) -> None:
         from adaptnav.wire.keys import parse_topic
@@ -150,7 +165,7 @@ def run_record(args: argparse.Namespace) -> int:
         signal.signal(signum, request_stop)
     try:
         recorder = Recorder(args.output, args.connect, keys, security, args.flush_interval, args.fsync,
-                            args.queue_size)
+                            args.queue_size, args.prefix)
     except OSError as exc:
         print(f"adaptnav record: cannot write {args.output}: {exc.strerror or exc}", file=sys.stderr)
         return 1
@@ -165,5 +180,6 @@ def run_record(args: argparse.Namespace) -> int:
             break
     recorder.stop()
     counts = ", ".join(f"{n} {kind}" for kind, n in sorted(recorder.counts.items())) or "nothing"
-    print(f"adaptnav record: wrote {args.output}: {counts}", file=sys.stderr)
+    forged = f"; dropped {recorder.forged} outputs that no daemon sent" if recorder.forged else ""
+    print(f"adaptnav record: wrote {args.output}: {counts}{forged}", file=sys.stderr)
     return 0

@@ -4,6 +4,7 @@ The query goes to ``<prefix>/VEHICLE/state`` (``VEHICLE`` may be ``*``: every ve
 daemon of the fleet) and every reply is printed as one JSON object per line (``--pretty``: indented):
 the last estimate, the parameters in use, the sensors and their presence, the mode, and the
 daemon that serves the vehicle. ``--health`` asks for the daemons' health summaries instead.
+Replies that no daemon sent are ignored (and counted on stderr).
 Exit code 0 when the vehicle is known, 1 when no daemon answered or none knows it.
 """
 
@@ -24,12 +25,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pretty", action="store_true", help="indented JSON")
 
 
-def query_state(connect: str, selector: str, timeout: float, security: object = None) -> list[dict]:
-    """The JSON replies to a query (error replies and non-JSON payloads left out)."""
+def query_state(connect: str, selector: str, timeout: float, security: object = None,
+                prefix: str = "adaptnav") -> tuple[list[dict], int]:
+    """The JSON replies of the daemons to a query (error replies and non-JSON payloads left out), and
+    how many replies were ignored because no daemon sent them
+    (:class:`~adaptnav.io.zenoh.origin.DaemonOrigins`). Every queryable is asked and every reply
+    kept: a forged queryable can neither take the query nor replace the daemon's reply."""
+    import zenoh
+
     from adaptnav.io.zenoh.config import client_config, open_session
+    from adaptnav.io.zenoh.origin import DaemonOrigins
 
     with open_session(client_config(connect, security)) as session:  # type: ignore[arg-type]
-        replies = list(session.get(selector, timeout=timeout))
+        origins = DaemonOrigins(session, prefix, timeout)
+        replies = [r for r in session.get(selector, target=zenoh.QueryTarget.ALL,
+                                          consolidation=zenoh.ConsolidationMode.NONE, timeout=timeout)
+                   if origins.from_daemon(r)]
     out = []
     for reply in replies:
         if reply.ok is None:
@@ -40,7 +51,7 @@ def query_state(connect: str, selector: str, timeout: float, security: object = 
             continue
         if isinstance(value, dict):
             out.append(value)
-    return out
+    return out, origins.forged
 
 
 def run_state(args: argparse.Namespace) -> int:
@@ -60,10 +71,12 @@ def run_state(args: argparse.Namespace) -> int:
         return 2
     selector = (f"{args.prefix}/{SERVICE_CHUNK}/*/health" if args.health else f"{args.prefix}/{args.vehicle}/state")
     try:
-        replies = query_state(args.connect, selector, args.timeout, security)
+        replies, forged = query_state(args.connect, selector, args.timeout, security, args.prefix)
     except zenoh.ZError as exc:
         print(f"adaptnav state: cannot connect to {args.connect}: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 1
+    if forged:
+        print(f"adaptnav state: ignored {forged} replies that no daemon sent", file=sys.stderr)
     for reply in replies:
         print(json.dumps(reply, indent=2 if args.pretty else None, sort_keys=True))
     if not replies:

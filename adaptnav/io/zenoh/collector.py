@@ -8,6 +8,7 @@ import time
 import zenoh
 
 from adaptnav.io.zenoh.config import client_config, open_session
+from adaptnav.io.zenoh.origin import DaemonOrigins
 from adaptnav.types import Estimate, Event, EventType
 from adaptnav.wire.schema import decode_estimate, decode_event
 
@@ -16,10 +17,12 @@ _STALL_S = 3.0
 
 
 class EstimateCollector:
-    """A Zenoh client that keeps every estimate and event it receives (thread-safe)."""
+    """A Zenoh client that keeps every estimate and event a daemon sent it (thread-safe); samples no
+    daemon sent are dropped and counted (:attr:`forged`)."""
 
     def __init__(self, endpoint: str, prefix: str) -> None:
         self.session = open_session(client_config(endpoint))
+        self.origins = DaemonOrigins(self.session, prefix)
         self.estimates: list[Estimate] = []
         self.events: list[Event] = []
         self.params_reports = 0
@@ -59,19 +62,30 @@ class EstimateCollector:
     def _vehicle(sample: zenoh.Sample) -> str:
         return str(sample.key_expr).rsplit("/", 2)[-2]
 
+    @property
+    def forged(self) -> int:
+        """Samples dropped because no daemon sent them."""
+        return self.origins.forged
+
     def _on_estimate(self, sample: zenoh.Sample) -> None:
+        if not self.origins.accepts(sample):
+            return
         estimate = decode_estimate(sample.payload.to_bytes(), self._vehicle(sample))
         with self._lock:
             self.estimates.append(estimate)
             self.last_arrival = time.monotonic()
 
     def _on_event(self, sample: zenoh.Sample) -> None:
+        if not self.origins.accepts(sample):
+            return
         event = decode_event(sample.payload.to_bytes(), self._vehicle(sample))
         with self._lock:
             self.events.append(event)
             self.last_arrival = time.monotonic()
 
-    def _on_params(self, _sample: zenoh.Sample) -> None:
+    def _on_params(self, sample: zenoh.Sample) -> None:
+        if not self.origins.accepts(sample):
+            return
         with self._lock:
             self.params_reports += 1
 
