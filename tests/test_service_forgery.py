@@ -27,7 +27,8 @@ from adaptnav.engine import Engine
 from adaptnav.io.zenoh import daemon as daemon_module
 from adaptnav.io.zenoh.collector import EstimateCollector
 from adaptnav.io.zenoh.daemon import Daemon, DaemonOptions
-from adaptnav.io.zenoh.security import SecuritySettings
+from adaptnav.io.zenoh.origin import DaemonOrigins
+from adaptnav.io.zenoh.security import SecuritySettings, daemon_zenoh_id
 
 SAMPLE = b'{"t": %d.0, "kind": "position", "value": [1.0]}'
 FORGED = json.dumps({"forged": True, "known": True, "t": 1e9, "mode": "normal"}).encode()
@@ -108,12 +109,13 @@ def test_a_forged_put_reaches_no_listener(served: dict[str, Served], config: str
                                           key: str) -> None:
     s = served[config]
     with open_client(s.endpoint, s.security(user)) as forger, \
-            open_client(s.endpoint, s.security("operator")) as listener:
+            open_client(s.endpoint, s.security("operator")) as listener, \
+            open_client(s.endpoint, s.security("sensor")) as sensor:
         raw = Raw(listener)
         _settle(listener)
         forger.put(key, FORGED)
         seq = s.daemon.engine.vehicles["aircraft"].seq
-        forger.put("adaptnav/aircraft/sensor/gps", SAMPLE % (seq + 2))  # a genuine sample still goes through
+        sensor.put("adaptnav/aircraft/sensor/gps", SAMPLE % (seq + 2))  # a genuine sample still goes through
         _settle(listener)
         assert raw.forged() == []
         assert any(k.endswith("/estimate") for k, _ in raw.payloads)
@@ -132,6 +134,28 @@ def test_a_forged_queryable_does_not_answer_state(served: dict[str, Served], con
     assert code == 0
     assert [r.get("daemon") for r in replies] == ["adaptnavd"]
     assert not [r for r in replies if r.get("forged")]
+
+
+@pytest.mark.parametrize("config, user", CASES)
+@pytest.mark.parametrize("key", ("adaptnav/_daemon/impostor", "adaptnav/_daemon/*", "adaptnav/**", "**"))
+def test_nobody_holds_a_daemons_token(served: dict[str, Served], config: str, user: str | None, key: str) -> None:
+    s = served[config]
+    with open_client(s.endpoint, s.security(user)) as forger, \
+            open_client(s.endpoint, s.security("operator")) as listener:
+        token = forger.liveliness().declare_token(key)
+        time.sleep(0.2)
+        origins = DaemonOrigins(listener, "adaptnav")
+        token.undeclare()
+        assert origins.daemons == {daemon_zenoh_id("adaptnavd")}
+
+
+def test_only_the_sensor_users_put_samples(served: dict[str, Served]) -> None:
+    s = served["secure"]
+    with open_client(s.endpoint, s.security("operator")) as operator:
+        operator.put("adaptnav/intruded/sensor/gps", SAMPLE % 1)
+        operator.liveliness().declare_token("adaptnav/intruded/alive/gps")
+        _settle(operator)
+    assert "intruded" not in s.daemon.engine.vehicles
 
 
 @pytest.fixture(scope="module")

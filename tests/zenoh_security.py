@@ -49,9 +49,11 @@ def make_pki(d: Path) -> Path:
 
 
 def daemon_security(pki: Path) -> SecuritySettings:
-    """The daemon's side: TLS, every session authenticated, commands only from ``operator``."""
+    """The daemon's side: TLS, every session authenticated, samples only from ``sensor``, commands
+    only from ``operator``."""
     return SecuritySettings(tls=TlsSettings(certificate=pki / "daemon.pem", private_key=pki / "daemon.key"),
-                            auth=AuthSettings(users_file=pki / "users.txt"), command_users=("operator",))
+                            auth=AuthSettings(users_file=pki / "users.txt"), sensor_users=("sensor",),
+                            command_users=("operator",))
 
 
 def client_security(pki: Path, user: str | None, ca: str | None = "ca.pem") -> SecuritySettings:

@@ -7,14 +7,16 @@ default permission is ``deny`` and every rule *allows* an exact key space: a mes
 than a rule's is outside the rule and is refused. What every other session may send in:
 
 * **everyone** (every session; without authentication that is everybody on the host): subscribe
-  and query under ``<prefix>/**`` (data and liveliness), put sensor samples
-  (``<prefix>/*/sensor/*``) and truth (``<prefix>/*/truth``), hold sensor liveliness tokens
-  (``<prefix>/*/alive/*``), and put commands unless ``command_users`` names who may;
+  and query under ``<prefix>/**`` (data and liveliness), and what the next two items give when
+  their list of users is empty;
+* **sensor users** (``sensor_users``): put sensor samples (``<prefix>/*/sensor/*``) and truth
+  (``<prefix>/*/truth``), hold sensor liveliness tokens (``<prefix>/*/alive/*``);
 * **command users** (``command_users``): put commands (``<prefix>/*/command``, or the daemon's
   ``command_keys``);
 * **peer daemons** (``trusted_daemons`` by Zenoh id, ``trusted_users`` by user name): publish the
   outputs (``<prefix>/*/estimate|params|event``) and health, declare the ``state`` and health
-  queryables and reply on them, hold a daemon's liveliness token, and pass commands on.
+  queryables and reply on them, hold a daemon's liveliness token, and pass on what their own
+  clients may send (sensor samples, tokens, commands).
 
 Nobody else may publish an output, declare a queryable, reply to a query, or query the admin space
 (``@/**``). Everything the router sends out (``egress``) is allowed: it either came in under
@@ -52,14 +54,15 @@ def access_control(prefix: str, security: SecuritySettings | None,
         _allow("sensor_tokens", ("liveliness_token",), "ingress", [f"{prefix}/*/alive/*"]),
         _allow("commands", ("put",), "ingress", commands),
     ]
-    everyone = ["deliver", "read", "inputs", "sensor_tokens"]
     subjects: list[dict[str, Any]] = [{"id": "everyone"}]
-    policies: list[dict[str, Any]] = [{"rules": everyone, "subjects": ["everyone"]}]
-    if security.command_users:
-        subjects.append({"id": "command_users", "usernames": list(security.command_users)})
-        policies.append({"rules": ["commands"], "subjects": ["command_users"]})
-    else:
-        everyone.append("commands")
+    policies: list[dict[str, Any]] = [{"rules": ["deliver", "read"], "subjects": ["everyone"]}]
+    for role, users, role_rules in (("sensor_users", security.sensor_users, ["inputs", "sensor_tokens"]),
+                                    ("command_users", security.command_users, ["commands"])):
+        if users:
+            subjects.append({"id": role, "usernames": list(users)})
+            policies.append({"rules": role_rules, "subjects": [role]})
+        else:
+            policies[0]["rules"] += role_rules
     peers: dict[str, list[str]] = {}
     if security.trusted_daemons:
         peers["zids"] = [daemon_zenoh_id(name) for name in security.trusted_daemons]
@@ -68,13 +71,13 @@ def access_control(prefix: str, security: SecuritySettings | None,
     if peers:
         rules += [
             _allow("daemon_outputs", ("put", "delete"), "ingress",
-                   [*(f"{prefix}/*/{kind}" for kind in OUTPUT_KINDS), f"{service}/health", *commands]),
+                   [*(f"{prefix}/*/{kind}" for kind in OUTPUT_KINDS), f"{service}/health"]),
             _allow("daemon_service", ("declare_queryable", "reply"), "ingress", queryables),
             _allow("daemon_token", ("liveliness_token",), "ingress", [service]),
         ]
         for i, (field, values) in enumerate(peers.items()):
             subjects.append({"id": f"peers{i}", field: values})
-            policies.append({"rules": ["daemon_outputs", "daemon_service", "daemon_token"],
-                             "subjects": [f"peers{i}"]})
+            policies.append({"rules": ["daemon_outputs", "daemon_service", "daemon_token", "inputs", "sensor_tokens",
+                                       "commands"], "subjects": [f"peers{i}"]})
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
             "policies": policies}

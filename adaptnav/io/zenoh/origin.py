@@ -2,7 +2,9 @@
 
 Every daemon holds the liveliness token ``<prefix>/_daemon/<name>``, and its Zenoh id follows from its
 name (:func:`~adaptnav.io.zenoh.security.daemon_zenoh_id`). :class:`DaemonOrigins` asks for those
-tokens when it starts and follows them after, so it knows the Zenoh ids of the daemons. Then
+tokens when it starts and follows them after, so it knows the Zenoh ids of the daemons; the router
+the client is connected to counts too (adaptnav clients connect to a daemon, whose router it is;
+with TLS its certificate says which). Then
 
 * a **reply** is a daemon's when Zenoh's ``replier_id`` is a daemon's id;
 * a **sample** is a daemon's when the id in its timestamp is: a daemon's session stamps everything it
@@ -44,6 +46,7 @@ class DaemonOrigins:
         self._spaces = [zenoh.KeyExpr(f"{prefix}/*/{kind}") for kind in OUTPUT_KINDS]
         self._spaces.append(zenoh.KeyExpr(f"{prefix}/{SERVICE_CHUNK}/**"))
         tokens = f"{prefix}/{SERVICE_CHUNK}/*"
+        self._zids.update(str(zid) for zid in session.info.routers_zid())
         self._subscriber = session.liveliness().declare_subscriber(tokens, self._on_token, history=True)
         for reply in session.liveliness().get(tokens, timeout=timeout):
             if reply.ok is not None:

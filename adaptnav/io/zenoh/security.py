@@ -13,7 +13,8 @@ On top of that the daemon's router enforces an access-control list (Zenoh ``acce
 built by :func:`adaptnav.io.zenoh.acl.access_control`) for every session but its own: deny unless
 allowed, so that nobody but the daemon and the peer daemons named in ``trusted_daemons`` /
 ``trusted_users`` publishes outputs or answers queries, whatever key expression they use; with
-``command_users`` set, only those authenticated users may put commands.
+``command_users`` / ``sensor_users`` set, only those authenticated users may put commands / sensor
+samples.
 
 Nothing here evaluates input: settings are plain values validated by pydantic, passwords are
 read from files and never logged.
@@ -95,6 +96,9 @@ class SecuritySettings(BaseModel):
     auth: AuthSettings | None = None
     command_users: tuple[str, ...] = ()
     """When non-empty, only these authenticated users may put commands (needs ``auth.users_file``)."""
+    sensor_users: tuple[str, ...] = ()
+    """When non-empty, only these authenticated users may put sensor samples and truth and hold sensor
+    liveliness tokens (needs ``auth.users_file``)."""
     trusted_users: tuple[str, ...] = ()
     """Authenticated users allowed to publish estimates, params, events (peer daemons of a fleet)."""
     trusted_daemons: tuple[str, ...] = ()
@@ -103,8 +107,9 @@ class SecuritySettings(BaseModel):
 
     @model_validator(mode="after")
     def _needs_users(self) -> SecuritySettings:
-        if (self.command_users or self.trusted_users) and (self.auth is None or self.auth.users_file is None):
-            raise ValueError("command_users and trusted_users need auth.users_file (who the users are)")
+        if ((self.command_users or self.sensor_users or self.trusted_users)
+                and (self.auth is None or self.auth.users_file is None)):
+            raise ValueError("command_users, sensor_users and trusted_users need auth.users_file (who the users are)")
         return self
 
     @property
