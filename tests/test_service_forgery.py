@@ -98,9 +98,11 @@ class Raw:
             return [key for key, data in self.payloads if b"forged" in data]
 
 
-def _state(served: Served, user: str, capsys: pytest.CaptureFixture[str]) -> tuple[int, list[dict]]:
+def _state(served: Served, user: str, capsys: pytest.CaptureFixture[str]) -> tuple[int, list[dict], str]:
+    """``adaptnav state aircraft``: its exit code, the replies it printed, its stderr."""
     code = main(["state", "aircraft", *served.cli(user), "--timeout", "1"])
-    return code, [json.loads(line) for line in capsys.readouterr().out.splitlines() if line.strip()]
+    out, err = capsys.readouterr()
+    return code, [json.loads(line) for line in out.splitlines() if line.strip()], err
 
 
 @pytest.mark.parametrize("config, user", CASES)
@@ -129,7 +131,7 @@ def test_a_forged_queryable_does_not_answer_state(served: dict[str, Served], con
     with open_client(s.endpoint, s.security(user)) as forger:
         queryable = forger.declare_queryable(key, lambda q: q.reply("adaptnav/aircraft/state", FORGED))
         time.sleep(0.3)
-        code, replies = _state(s, "operator", capsys)
+        code, replies, _ = _state(s, "operator", capsys)
         queryable.undeclare()
     assert code == 0
     assert [r.get("daemon") for r in replies] == ["adaptnavd"]
@@ -182,11 +184,12 @@ def test_clients_drop_what_a_daemon_did_not_send(unguarded: Served, tmp_path: Pa
             for key in ("adaptnav/**", "adaptnav/aircraft/estimate", "adaptnav/aircraft/event"):
                 forger.put(key, FORGED)
             _settle(forger)
-            code, replies = _state(s, "operator", capsys)
+            code, replies, err = _state(s, "operator", capsys)
             queryable.undeclare()
             assert len(raw.forged()) >= 3  # nothing in the router stopped them
             assert len(collector.estimates) == 1 and collector.forged >= 3
     finally:
         recorder.stop()
     assert code == 0 and [r.get("daemon") for r in replies] == ["adaptnavd"]
+    assert "ignored 1 reply that no daemon sent" in err
     assert recorder.counts["estimate"] == 1 and recorder.forged >= 3

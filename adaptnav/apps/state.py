@@ -76,7 +76,8 @@ def run_state(args: argparse.Namespace) -> int:
         print(f"adaptnav state: cannot connect to {args.connect}: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 1
     if forged:
-        print(f"adaptnav state: ignored {forged} replies that no daemon sent", file=sys.stderr)
+        replies_word = "reply" if forged == 1 else "replies"
+        print(f"adaptnav state: ignored {forged} {replies_word} that no daemon sent", file=sys.stderr)
     for reply in replies:
         print(json.dumps(reply, indent=2 if args.pretty else None, sort_keys=True))
     if not replies:
