@@ -187,9 +187,9 @@ def test_clients_drop_what_a_daemon_did_not_send(unguarded: Served, tmp_path: Pa
             code, replies, err = _state(s, "operator", capsys)
             queryable.undeclare()
             assert len(raw.forged()) >= 3  # nothing in the router stopped them
-            assert len(collector.estimates) == 1 and collector.forged >= 3
+            assert len(collector.estimates) == 1 and collector.origins.forged >= 3
     finally:
         recorder.stop()
     assert code == 0 and [r.get("daemon") for r in replies] == ["adaptnavd"]
     assert "ignored 1 reply that no daemon sent" in err
-    assert recorder.counts["estimate"] == 1 and recorder.forged >= 3
+    assert recorder.counts["estimate"] == 1 and recorder.origins.forged >= 3

@@ -94,11 +94,6 @@ class Recorder:
         self._thread.start()
         self._subscribers = [self._session.declare_subscriber(key, self._on_sample) for key in keys]
 
-    @property
-    def forged(self) -> int:
-        """Outputs not recorded because no daemon sent them."""
-        return self.origins.forged
-
     def _on_sample(self, sample: zenoh.Sample) -> None:
         if not self.origins.accepts(sample):
             return
@@ -180,6 +175,7 @@ def run_record(args: argparse.Namespace) -> int:
             break
     recorder.stop()
     counts = ", ".join(f"{n} {kind}" for kind, n in sorted(recorder.counts.items())) or "nothing"
-    forged = f"; dropped {recorder.forged} outputs that no daemon sent" if recorder.forged else ""
+    dropped = recorder.origins.forged
+    forged = f"; dropped {dropped} outputs that no daemon sent" if dropped else ""
     print(f"adaptnav record: wrote {args.output}: {counts}{forged}", file=sys.stderr)
     return 0

@@ -18,7 +18,7 @@ _STALL_S = 3.0
 
 class EstimateCollector:
     """A Zenoh client that keeps every estimate and event a daemon sent it (thread-safe); samples no
-    daemon sent are dropped and counted (:attr:`forged`)."""
+    daemon sent are dropped and counted (``origins.forged``)."""
 
     def __init__(self, endpoint: str, prefix: str) -> None:
         self.session = open_session(client_config(endpoint))
@@ -61,11 +61,6 @@ class EstimateCollector:
     @staticmethod
     def _vehicle(sample: zenoh.Sample) -> str:
         return str(sample.key_expr).rsplit("/", 2)[-2]
-
-    @property
-    def forged(self) -> int:
-        """Samples dropped because no daemon sent them."""
-        return self.origins.forged
 
     def _on_estimate(self, sample: zenoh.Sample) -> None:
         if not self.origins.accepts(sample):
