@@ -166,7 +166,7 @@ def unguarded() -> Iterator[Served]:
     port = free_port()
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(daemon_module, "access_control", lambda *_args: {"enabled": False})
-        daemon = Daemon(Engine(), f"tcp/127.0.0.1:{port}")
+        daemon = Daemon(Engine(), f"tcp/127.0.0.1:{port}", options=DaemonOptions(health_interval_s=0.2))
     with daemon:
         yield Served(daemon, f"tcp/127.0.0.1:{port}", None)
 
@@ -178,15 +178,20 @@ def test_clients_drop_what_a_daemon_did_not_send(unguarded: Served, tmp_path: Pa
     try:
         with EstimateCollector(s.endpoint, "adaptnav") as collector, open_client(s.endpoint, None) as forger:
             raw = Raw(collector.session)
+            health: list[bool] = []  # whether each health sample is taken as a daemon's
+            collector.session.declare_subscriber("adaptnav/_daemon/*/health",
+                                                 lambda sample: health.append(collector.origins.accepts(sample)))
             queryable = forger.declare_queryable("**", lambda q: q.reply("adaptnav/aircraft/state", FORGED))
             _settle(forger)
             forger.put("adaptnav/aircraft/sensor/gps", SAMPLE % 1)
-            for key in ("adaptnav/**", "adaptnav/aircraft/estimate", "adaptnav/aircraft/event"):
+            for key in ("adaptnav/**", "adaptnav/aircraft/estimate", "adaptnav/aircraft/event",
+                        "adaptnav/_daemon/adaptnavd/health"):
                 forger.put(key, FORGED)
             _settle(forger)
             code, replies, err = _state(s, "operator", capsys)
             queryable.undeclare()
-            assert len(raw.forged()) >= 3  # nothing in the router stopped them
+            assert len(raw.forged()) >= 4  # nothing in the router stopped them
+            assert True in health and False in health
             assert len(collector.estimates) == 1 and collector.origins.forged >= 3
     finally:
         recorder.stop()

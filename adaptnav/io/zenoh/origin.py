@@ -35,7 +35,8 @@ class DaemonOrigins:
     """The daemons' Zenoh ids as their liveliness tokens tell them, and the checks (module docstring).
 
     Thread-safe: Zenoh calls the checks from several threads. ``timeout`` bounds the first liveliness
-    query (it returns as soon as the router has answered)."""
+    query (it returns as soon as the router has answered). It follows the tokens until the session
+    closes."""
 
     def __init__(self, session: zenoh.Session, prefix: str, timeout: float = 1.0) -> None:
         self.prefix = prefix
@@ -102,7 +103,3 @@ class DaemonOrigins:
         """Whether a daemon sent this reply (counted when not)."""
         replier = reply.replier_id
         return self._vouch(None if replier is None else str(replier.zid))
-
-    def close(self) -> None:
-        """Stop following the tokens."""
-        self._subscriber.undeclare()
