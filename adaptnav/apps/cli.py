@@ -96,6 +96,7 @@ def _bench(b: argparse.ArgumentParser) -> None:
                    help="family: held-out seeds (test, the default) or training seeds")
     b.add_argument("--seed", type=int, default=None, help="family: offset of the first seed within the split")
     b.add_argument("--offline", action="store_true", help="family: also the offline EM bound (slow)")
+    b.add_argument("--jobs", type=int, default=None, help="family: streams run in parallel processes (default 1)")
 
 
 def _from(module: str) -> Callable[[argparse.ArgumentParser], None]:

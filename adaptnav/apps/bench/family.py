@@ -6,6 +6,7 @@ commands of the stream, from no knowledge unless said otherwise:
 
 * ``default``: adaptnav with the roles ``adaptnav replay`` plays (:data:`adaptnav.config.ADAPTIVE_ROLES`);
 * ``fixed``: the same roles with ``tuning = "fixed"``: the book's priors of each kind, never changed;
+* ``fdi`` (or ``gate`` once ``fdi`` is the default): the default roles with the other structure policy;
 * ``sage_husa``, ``vbakf``: the adaptive white-noise filters users pick, on the default model;
 * ``sage_husa_ts``, ``vbakf_ts``: the same given the **true state structure**: the slow error states of
   the truth, with their true B2 and gamma (white levels and motion still at the priors), so that a
@@ -32,8 +33,10 @@ import argparse
 import math
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
@@ -42,7 +45,7 @@ from adaptnav.apps.bench.harness import PerVehicle
 from adaptnav.apps.bench.peers import PEERS
 from adaptnav.apps.bench.peers.ideal import ScheduledReference, known_schedules
 from adaptnav.apps.bench.tuning_axes import JOINED
-from adaptnav.config import EngineConfig, VehicleConfig, with_adaptive_roles
+from adaptnav.config import ADAPTIVE_ROLES, EngineConfig, VehicleConfig, with_adaptive_roles
 from adaptnav.engine import Engine
 from adaptnav.models.params import DEFAULT_SIGMA2, SensorParams
 from adaptnav.sim import Simulation, simulate
@@ -128,9 +131,11 @@ def contenders(offline: bool) -> dict[str, Build]:
     def default_config(_: Prepared) -> EngineConfig:
         return EngineConfig()
 
+    other = "gate" if ADAPTIVE_ROLES["structure"] == "fdi" else "fdi"
     out: dict[str, Build] = {
         "default": lambda p: Engine(with_adaptive_roles()),
         "fixed": lambda p: Engine(with_adaptive_roles(EngineConfig(tuning="fixed"))),
+        other: lambda p: Engine(with_adaptive_roles(EngineConfig(structure=other))),
         "sage_husa": _peer("sage_husa", default_config),
         "vbakf": _peer("vbakf", default_config),
         "sage_husa_ts": _peer("sage_husa", true_structure),
@@ -357,6 +362,23 @@ METHOD = (
 )
 
 
+def _stream(seed: int, offline: bool) -> StreamResult:
+    return run_stream(draw_stream(seed), contenders(offline))
+
+
+class _Serial:
+    """The executor interface in this process."""
+
+    def __enter__(self) -> _Serial:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def map(self, fn: Callable[[int], StreamResult], items: Sequence[int]) -> Iterator[StreamResult]:
+        return map(fn, items)
+
+
 def run(args: argparse.Namespace) -> int:
     n = getattr(args, "streams", None) or 24
     split = getattr(args, "split", None) or "test"
@@ -366,11 +388,12 @@ def run(args: argparse.Namespace) -> int:
     print(METHOD)
     print(f"split {split}, streams {n} from seed offset {first}")
     print(f"{'seed':>6s} {'stream':44s} " + " ".join(f"{x[:6]:>6s}" for x in names) + "  NEES  cover")
+    jobs = max(1, int(getattr(args, "jobs", None) or 1))
     results = []
-    for seed in seeds(split, first, n):
-        r = run_stream(draw_stream(seed), builds)
-        results.append(r)
-        print(stream_row(r, names), flush=True)
+    with ProcessPoolExecutor(jobs) if jobs > 1 else _Serial() as pool:
+        for r in pool.map(partial(_stream, offline=bool(getattr(args, "offline", False))), seeds(split, first, n)):
+            results.append(r)
+            print(stream_row(r, names), flush=True)
     print()
     print(summary(results, names))
     sys.stdout.flush()
