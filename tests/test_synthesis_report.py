@@ -25,12 +25,12 @@ def number(pattern: str, text: str) -> float:
 def test_position_meter_report(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, err = run(capsys, "--sensor", "position:sigma2=1e6,name=radio")
     assert code == 0 and err == ""
-    assert number(r"position variance D_s = ([\d.e+]+) m\^2", out) == pytest.approx(28923.7, abs=0.05)
+    assert number(r"position variance D_s = ([\d.e+]+) m²", out) == pytest.approx(28923.7, abs=0.05)
     assert number(r"velocity variance D_v = ([\d.e+]+)", out) == pytest.approx(12.5168, abs=1e-4)
     assert number(r"T = 1/min\|Re pole\| = ([\d.]+) s", out) == pytest.approx(66.8367, abs=1e-3)
     assert number(r"cut-off \(-3 dB\) ([\d.e-]+) rad/s", out) == pytest.approx(0.04224, abs=1e-5)
     assert "book closed form: position meter (flattened spectrum) (6.59)-(6.64)" in out
-    assert number(r"\n  D_s = ([\d.]+) m\^2", out) == pytest.approx(29907.0, abs=0.5)
+    assert number(r"\n  D_s = ([\d.]+) m²", out) == pytest.approx(29907.0, abs=0.5)
     assert number(r"D ratio ([\d.]+)", out) == pytest.approx(1.034, abs=1e-3)
     assert number(r"rms \+([\d.]+)%\)", out) == pytest.approx(1.69, abs=0.01)  # the book's "1.7%"
     row = next(line for line in out.splitlines() if line.strip().startswith("radio.sigma2"))
@@ -46,20 +46,20 @@ def test_position_velocity_report(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = run(capsys, "--sensor", "position:sigma2=1e6,B2=2500,name=radio",
                        "--sensor", "velocity:sigma2=1,B2=0.01,name=doppler", "--motion", "C2=100,beta=1e-3")
     assert code == 0
-    assert number(r"position variance D_s = ([\d.]+) m\^2", out) == pytest.approx(3500.0, abs=0.05)
+    assert number(r"position variance D_s = ([\d.]+) m²", out) == pytest.approx(3500.0, abs=0.05)
     assert "constants not learned: radio.b" in out and "learned and removed: c1, doppler.b" in out
     assert "book closed form: position + velocity, region 1" in out
     assert "book region: uses doppler + radio, invariant" in out
     assert "Riccati: uses doppler + radio" in out
-    assert number(r"radio\s+D_s\s+[\d.]+ m\^2\s+alpha ([\d.]+)", out) == pytest.approx(2.99637, abs=1e-5)
-    assert re.search(r"doppler\s+D_s\s+unbounded m\^2\s+alpha unbounded", out)
+    assert number(r"radio\s+D_s\s+[\d.]+ m²\s+alpha ([\d.]+)", out) == pytest.approx(2.99637, abs=1e-5)
+    assert re.search(r"doppler\s+D_s\s+unbounded m²\s+alpha unbounded", out)
     assert number(r"poles: (-[\d.]+),", out) == pytest.approx(-0.001, rel=1e-4)
 
 
 def test_velocity_only_report_says_unbounded(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = run(capsys, "--sensor", "velocity:sigma2=1")
     assert code == 0
-    assert number(r"D_s = unbounded \(grows by ([\d.]+) m\^2/s", out) == pytest.approx(0.999995, abs=1e-6)
+    assert number(r"D_s = unbounded \(grows by ([\d.]+) m²/s", out) == pytest.approx(0.999995, abs=1e-6)
     assert "(velocity error when the position is unbounded)" in out
 
 
@@ -68,7 +68,7 @@ def test_scenario_sensors_and_mistune_factors(capsys: pytest.CaptureFixture[str]
     assert code == 0
     assert "source: scenario aircraft_pos_vel, vehicle aircraft" in out
     assert re.search(r"doppler\s+velocity\s+sigma2=1\s+B2=0.01", out)
-    assert number(r"position variance D_s = ([\d.]+) m\^2", out) == pytest.approx(3500.0, abs=0.05)
+    assert number(r"position variance D_s = ([\d.]+) m²", out) == pytest.approx(3500.0, abs=0.05)
     header = next(line for line in out.splitlines() if line.strip().startswith("parameter"))
     assert header.split()[1:] == ["x2", "x0.5"]
     code, out, _ = run(capsys, "aircraft_pos_vel", "--motion", "beta=1e-5")

@@ -1,16 +1,9 @@
-"""The ``adaptnav`` command.
+"""The ``adaptnav`` command (its ``--help`` text is :data:`DESCRIPTION`, plain text).
 
 Each subcommand is a thin shell over a library function, so everything a command does can be
-called and tested from Python too. Every ``--help`` shows the defaults.
-
-Exit codes, the same for every subcommand:
-
-* ``0``: done (for ``serve`` and ``record``: stopped cleanly by SIGTERM or SIGINT);
-* ``1``: the command could not do its work: an input that cannot be read, an endpoint that is
-  taken or cannot be reached, a daemon that does not answer, a run that produced no usable result;
-* ``2``: a usage or configuration error: a bad option, an invalid configuration file (the message
-  is one line naming the field);
-* ``130``: interrupted by Ctrl-C where that is not the normal way to stop.
+called and tested from Python too. Every ``--help`` shows the defaults. The exit codes are those of
+:data:`DESCRIPTION`. A reader that goes away (``adaptnav simulate --list | head -2``) ends the command
+quietly, with exit code 0: :func:`main` handles the broken pipe once for every subcommand.
 """
 
 from __future__ import annotations
@@ -31,6 +24,20 @@ for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_variable, "1")
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+DESCRIPTION = """\
+adaptnav: a self-tuning navigation estimator (Chelpanov 1967). Each command below has its own
+--help, which shows the defaults.
+
+Exit codes, the same for every command:
+  0    done (for serve and record: stopped cleanly by SIGTERM or SIGINT)
+  1    the command could not do its work: an input that cannot be read, an endpoint that is
+       taken or cannot be reached, a daemon that does not answer, a run that produced no usable
+       result, calibration off with --strict
+  2    a usage or configuration error: a bad option, an invalid configuration file (one line
+       naming the field)
+  130  interrupted by Ctrl-C where that is not the normal way to stop
+"""
 
 
 class DefaultsFormatter(argparse.RawDescriptionHelpFormatter):
@@ -68,7 +75,9 @@ def _simulate_arguments(s: argparse.ArgumentParser) -> None:
     s.add_argument("scenario", nargs="?", help="scenario TOML path or built-in name (see --list)")
     s.add_argument("--output", "-o", help="output .mcap (default: SCENARIO.mcap)")
     s.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
-    s.add_argument("--list", action="store_true", help="list built-in scenarios and exit")
+    s.add_argument("--duration", type=float, default=None,
+                   help="simulated seconds, at most the scenario's (default: the scenario's)")
+    s.add_argument("--list", action="store_true", help="list built-in scenarios (duration, sensor rates) and exit")
     add_simulate_zenoh(s)
 
 
@@ -117,18 +126,31 @@ _SUBCOMMANDS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None]]] =
 
 
 def _parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
-    """The parser; only the chosen subcommand's options are built (each imports what it needs)."""
-    p = argparse.ArgumentParser(prog="adaptnav", description=__doc__, formatter_class=DefaultsFormatter)
+    """The parser; only the chosen subcommand's options are built (each imports what it needs).
+    Its ``subcommands`` attribute maps each name to that subcommand's parser."""
+    p = argparse.ArgumentParser(prog="adaptnav", description=DESCRIPTION, formatter_class=DefaultsFormatter)
     p.add_argument("--version", action="version", version=f"adaptnav {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     chosen = next((a for a in argv if not a.startswith("-")), None)
+    subcommands = {}
     for name, (help_, add) in _SUBCOMMANDS.items():
         if name == "evaluate" and not _has("adaptnav.apps.evaluate"):
             continue
-        parser = _sub(sub, name, help_)
+        parser = subcommands[name] = _sub(sub, name, help_)
         if name == chosen:
             add(parser)
+    p.subcommands = subcommands  # type: ignore[attr-defined]
     return p
+
+
+def parse(argv: Sequence[str]) -> argparse.Namespace:
+    """The arguments of ``argv``; an option the chosen subcommand does not know is that subcommand's
+    usage error (its usage line, exit 2), not the top-level parser's."""
+    parser = _parser(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        parser.subcommands[args.command].error(f"unrecognized arguments: {' '.join(extra)}")  # type: ignore[attr-defined]
+    return args
 
 
 def _replay(args: argparse.Namespace) -> int:
@@ -213,12 +235,29 @@ _COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``adaptnav`` console script (exit codes: see the module docstring)."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = _parser(argv).parse_args(argv)
     try:
-        return _COMMANDS[args.command](args)
-    except KeyboardInterrupt:
-        print(f"adaptnav {args.command}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        args = parse(argv)
+        try:
+            code = _COMMANDS[args.command](args)
+        except KeyboardInterrupt:
+            print(f"adaptnav {args.command}: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        sys.stdout.flush()  # a broken pipe shows here, not in the interpreter's exit
+        return code
+    except BrokenPipeError:
+        return _reader_gone()
+
+
+def _reader_gone() -> int:
+    """The reader of stdout went away (``| head``): nothing more is wanted. Point stdout at
+    /dev/null so that the interpreter's last flush does not fail again, and end quietly."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):  # stdout is not a file descriptor (a test's capture)
+        pass
+    return EXIT_OK
 
 
 if __name__ == "__main__":

@@ -50,3 +50,11 @@ def client_settings(args: argparse.Namespace) -> SecuritySettings | None:
         from adaptnav.config import one_line
 
         raise ValueError(f"invalid {args.security}: {one_line(exc)}") from None
+
+
+def cannot_connect(command: str, connect: str, exc: BaseException) -> str:
+    """The one line a client command prints when it cannot reach the daemon's router at ``connect``."""
+    from adaptnav.io.zenoh.config import zenoh_reason
+
+    return (f"adaptnav {command}: cannot connect to {connect}: {zenoh_reason(exc)} "
+            f"(start the daemon with `adaptnav serve`, or give --connect)")

@@ -7,18 +7,24 @@ shows them); with ``--serve`` also a web viewer bound to loopback that shows the
 :class:`SimPublisher` client that puts the scenario's sensor samples, truth and commands on the
 wire and holds each sensor's liveliness token; and a client that subscribes to the estimates and
 events. The estimator starts from its default priors (only the axis names are configured) and
-learns the rest from the data. At the end it prints what went through and the accuracy check
-of DESIGN's yardsticks (:func:`adaptnav.accuracy.calibration`): the RMS position error against
-the simulated truth, the RMS of the predicted sigma, and the calibration ratio
-mean(err² / predicted variance), which is 1 for an honest accuracy indication, over the second
-half of the run (past the start-up transient, whose huge initial variances would dominate). Runs headless; no
-viewer is started.
+learns the rest from the data. At the end it prints what went through and, per axis, the accuracy
+check of DESIGN's yardsticks over the second half of the run (past the start-up transient, whose
+huge initial variances would dominate): the RMS position error against the simulated truth, the RMS
+of the predicted sigma, and ``adaptnav evaluate``'s verdict on the calibration, scored the same way
+(:mod:`adaptnav.evaluation.scoring`): mean(err² / predicted variance), 1 for an honest accuracy
+indication, and the share of errors inside 2 sigma, each with its SE from the effectively
+independent samples, against their bands; ``ok``, ``few`` (off the band by less than 2 SE: too few
+samples to tell) or ``OFF``. ``--strict`` exits 1 exactly when an axis is ``OFF``. The sensors'
+departures at the end of the simulation (their publisher closing) are said to be that, in the
+printout and in the recording's events. Runs headless; no viewer is started.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
+import shlex
 import subprocess
 import sys
 import time
@@ -35,11 +41,11 @@ from adaptnav.evaluation.metrics import Calibration, calibration
 from adaptnav.evaluation.scoring import COVERAGE_BAND, NEES_BAND, Score, ScoreAccumulator, verdict
 from adaptnav.io.rerun.log import RerunLogger
 from adaptnav.io.zenoh.collector import EstimateCollector
-from adaptnav.io.zenoh.config import check_loopback_endpoint
+from adaptnav.io.zenoh.config import check_loopback_endpoint, zenoh_reason
 from adaptnav.io.zenoh.daemon import Daemon
 from adaptnav.io.zenoh.publisher import PublishStats, SimPublisher
 from adaptnav.sim import SimMessage, TruthTrack, load_scenario, simulate
-from adaptnav.types import Estimate, Truth
+from adaptnav.types import Estimate, Mode, Truth
 
 SILENCE_PERIODS = 5.0
 """A sensor silent for this many of its sample intervals drops its liveliness token (a dropout)."""
@@ -50,8 +56,9 @@ def _paired(
 ) -> Iterator[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
     """Per axis, the times, position errors and predicted variances of ``vehicle``'s estimates from
     ``since`` on, inside the truth's time span (the truth is reported at every sample time, so the
-    interpolation is exact there)."""
-    mine = [e for e in estimates if e.vehicle == vehicle]
+    interpolation is exact there); estimates still ``initializing`` are left out, as ``adaptnav
+    evaluate`` leaves them out (their variance is a placeholder, not a prediction)."""
+    mine = [e for e in estimates if e.vehicle == vehicle and e.mode != Mode.INITIALIZING]
     t_truth = truth.t_ns / 1e9
     t = np.array([e.t for e in mine])
     inside = (t >= max(since, t_truth[0])) & (t <= t_truth[-1]) if mine else np.zeros(0, dtype=bool)
@@ -110,6 +117,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                                                             "(needs a Vulkan driver) (default: no)")
 
 
+def verdict_line(score: Score) -> str:
+    """``adaptnav evaluate``'s verdict on one axis, with the figures it rests on."""
+    call = verdict(score)
+    why = {"ok": "", "few": " (off its band by less than 2 SE: too few independent samples to tell)",
+           "OFF": " (off its band by more than 2 SE)"}[call]
+    return (f"calibration {call}{why}: mean(err²/var) {score.nees:.3g} ± {score.nees_se:.2g} "
+            f"(band {NEES_BAND[0]}-{NEES_BAND[1]}), inside 2σ {100 * score.coverage:.1f}% "
+            f"± {100 * score.coverage_se:.1f}% (band {100 * COVERAGE_BAND[0]:.0f}-{100 * COVERAGE_BAND[1]:.0f}%), "
+            f"{score.n_eff:.0f} effectively independent samples")
+
+
 def calibration_warnings(scores: dict[tuple[str, str], Score]) -> list[str]:
     """A plain line for each vehicle axis whose accuracy indication is off its calibration bands."""
     return [
@@ -137,6 +155,11 @@ def run_live(
     config = config or with_adaptive_roles(EngineConfig(vehicles={v: VehicleConfig(axes=names)
                                                                   for v, names in axes.items()}))
     engine = Engine(config.model_copy(update={"innovations": True}))  # the dashboards plot them
+    # The daemon never reads truth; the dashboards show it next to the estimates, and the estimates'
+    # errors against it (logged first, so that every estimate finds its truth when it is drawn).
+    for message in sim_messages:
+        if isinstance(message.payload, Truth):
+            logger.log_truth(message.vehicle, message.payload)
     with Daemon(engine, listen, prefix, rerun=logger), EstimateCollector(listen, prefix) as collector:
         with SimPublisher(listen, prefix, speed=speed, silence_periods=SILENCE_PERIODS) as publisher:
             stats = publisher.publish(sim_messages)
@@ -145,11 +168,32 @@ def run_live(
         sensors = {(m.vehicle, m.sensor) for m in sim_messages if m.topic_kind == "sensor"}
         collector.wait_for_events("sensor_left", len(sensors) + stats.tokens_dropped, timeout=5.0)
         collector.sync()
-    # The daemon never reads truth; the dashboard shows it next to the estimates.
-    for message in sim_messages:
-        if isinstance(message.payload, Truth):
-            logger.log_truth(message.vehicle, message.payload)
     return stats, collector
+
+
+def run_ends(sim_messages: Sequence[SimMessage]) -> dict[str, float]:
+    """Per vehicle, the time of its last sensor sample: where the simulated run ends."""
+    ends: dict[str, float] = {}
+    for m in sim_messages:
+        if m.topic_kind == "sensor":
+            ends[m.vehicle] = max(ends.get(m.vehicle, -math.inf), m.t)
+    return ends
+
+
+def viewer_command(rrd: str | Path) -> str:
+    """The command that opens ``rrd`` in the Rerun viewer of the environment adaptnav runs in: the
+    ``rerun`` script beside this Python (a venv's ``.venv/bin/rerun``, relative when it is below the
+    working directory), else ``python -m rerun`` with this Python."""
+    here = Path(sys.executable).parent  # not resolved: a venv's python is a link out of the venv
+    script = here / "rerun"
+    if script.is_file() and os.access(script, os.X_OK):
+        relative = os.path.relpath(script)
+        launcher = [relative if not relative.startswith("..") else str(script)]
+        if os.sep not in launcher[0]:
+            launcher[0] = f".{os.sep}{launcher[0]}"
+    else:
+        launcher = [sys.executable, "-m", "rerun"]
+    return shlex.join([*launcher, str(rrd)])
 
 
 def _summary(
@@ -158,28 +202,40 @@ def _summary(
     stats: PublishStats,
     collector: EstimateCollector,
     accuracy: dict[tuple[str, str], Calibration],
+    scores: dict[tuple[str, str], Score],
     since: float,
     rrd: str | Path,
+    ends: dict[str, float] | None = None,
 ) -> str:
     rejected = sum(1 for e in collector.events if e.type == "input_rejected")
-    left = sum(1 for e in collector.events if e.type == "sensor_left")
+    left = [e for e in collector.events if e.type == "sensor_left"]
+    at_end = [e for e in left if ends and e.vehicle in ends and e.t >= ends[e.vehicle]]
+    departures = f"{len(left) - len(at_end)} sensor_left during the run" if len(left) > len(at_end) else ""
+    if at_end:
+        times = ", ".join(sorted({f"{e.t:g}" for e in at_end}))
+        ended = (f"{len(at_end)} sensor_left at t = {times} s: the simulation ended, its publisher closed; "
+                 "not a loss")
+        departures = f"{departures}; {ended}" if departures else ended
     lines = [
         f"adaptnav demo: scenario {scenario_name}, {duration:g} s simulated",
         f"  sent {stats.samples} samples, {stats.commands} commands and {stats.truths} truth messages"
         f" in {stats.wall_s:.2f} s; {stats.tokens_dropped} liveliness tokens dropped in dropouts",
         f"  received {len(collector.estimates)} estimates, {collector.params_reports} parameter reports,"
-        f" {len(collector.events)} events ({left} sensor_left, {rejected} input_rejected)",
+        f" {len(collector.events)} events ({rejected} input_rejected" + (f"; {departures})" if departures else ")"),
     ]
     roles = ", ".join(f"{role} {name}" for role, name in ADAPTIVE_ROLES.items())
     lines.append(f"  priors: none but the axes' names; roles: {roles}")
-    lines.append(f"  accuracy over the second half of the run (t >= {since:g} s), against the truth:")
-    for (vehicle, axis), c in accuracy.items():
-        lines.append(
-            f"    {vehicle}/{axis}: RMS position error {c.rmse:.4g} m,"
-            f" predicted RMS sigma {c.predicted_rms:.4g} m,"
-            f" calibration mean(err²/var) {c.nees:.3g}, inside 2 sigma {100 * c.inside_2sigma:.1f}%"
-        )
-    lines.append(f"  wrote {rrd} (open it with: rerun {rrd})")
+    lines.append(f"  accuracy over the second half of the run (t >= {since:g} s), against the truth, scored as "
+                 "`adaptnav evaluate` scores it:")
+    for key in sorted(set(accuracy) | set(scores)):
+        vehicle, axis = key
+        c, score = accuracy.get(key), scores.get(key)
+        head = f"    {vehicle}/{axis}:"
+        if c is not None:
+            head += f" RMS position error {c.rmse:.4g} m, predicted RMS sigma {c.predicted_rms:.4g} m"
+        lines.append(head)
+        lines.append("      " + (verdict_line(score) if score is not None else "calibration: nothing to score"))
+    lines.append(f"  wrote {rrd} (open it with: {viewer_command(rrd)})")
     return "\n".join(lines)
 
 
@@ -223,8 +279,9 @@ def run_demo(args: Namespace) -> int:
     sim = simulate(scenario)
     sim_messages = [m for m in sim.messages() if m.t < duration]
     viewer = None
+    ends = run_ends(sim_messages)
     try:
-        logger = RerunLogger(f"adaptnav-demo-{scenario.name}", axes=sim.axes).save(args.rrd)
+        logger = RerunLogger(f"adaptnav-demo-{scenario.name}", axes=sim.axes, run_ends=ends).save(args.rrd)
         if serve:
             viewer = WebViewer(args.grpc_port, args.web_port)
             logger.connect_grpc(viewer.grpc_url)
@@ -236,9 +293,8 @@ def run_demo(args: Namespace) -> int:
         # No parameters are given: the estimator learns them (self-tuning) and watches for faults.
         stats, collector = run_live(sim_messages, sim.axes, listen, logger, speed=args.speed)
     except zenoh.ZError as exc:
-        print(
-            f"adaptnav demo: cannot listen on {listen} (is `adaptnav serve` running?): {exc}", file=sys.stderr
-        )
+        print(f"adaptnav demo: cannot listen on {listen}: {zenoh_reason(exc)} (is `adaptnav serve` running "
+              "there? give the demo another --listen)", file=sys.stderr)
         logger.close()
         if viewer is not None:
             viewer.close()
@@ -250,12 +306,13 @@ def run_demo(args: Namespace) -> int:
         for vehicle, run in sim.vehicles.items()
         for axis, c in position_accuracy(collector.estimates, run.truth, vehicle, run.axes, since).items()
     }
-    print(_summary(scenario.name, duration, stats, collector, accuracy, since, args.rrd))
-    warnings = calibration_warnings({
+    scores = {
         (vehicle, axis): score
         for vehicle, run in sim.vehicles.items()
         for axis, score in calibration_scores(collector.estimates, run.truth, vehicle, run.axes, since).items()
-    })
+    }
+    print(_summary(scenario.name, duration, stats, collector, accuracy, scores, since, args.rrd, ends))
+    warnings = calibration_warnings(scores)
     for line in warnings:
         print(line)
     if screenshot:

@@ -22,8 +22,10 @@ when it is outside the band but within two SE of it.
 
 ``--strict`` exits 1, saying which rows are off, when a row of the ``--strict-segments`` (default whole and
 steady) is ``OFF``. ``--plot FILE.rrd`` writes a Rerun recording of every axis's error with the published
-+-2 sigma band (no viewer is started). Exit codes: 0 scored, 1 calibration off with ``--strict``, 2 bad
-arguments or unreadable input (one line on stderr).
++-2 sigma band (no viewer is started). Exit codes (the CLI's policy, :mod:`adaptnav.apps.cli`): 0 scored;
+1 calibration off with ``--strict``, or an input that cannot be evaluated (missing, not MCAP, truncated
+before anything could be read, no truth or no estimates to pair); 2 bad arguments. Each failure is one
+line on stderr. A file damaged after some messages is scored up to there, with a warning.
 """
 
 from __future__ import annotations
@@ -48,7 +50,11 @@ QUANTITIES = ("position", "velocity")
 
 
 class EvaluateError(Exception):
-    """Input that cannot be evaluated (the message is the one-line reason)."""
+    """Arguments that cannot be evaluated (the message is the one-line reason): a usage error, exit 2."""
+
+
+class InputError(EvaluateError):
+    """An input that cannot be evaluated (missing, unreadable, nothing to pair): exit 1."""
 
 
 # ---------------------------------------------------------------- reading
@@ -86,8 +92,8 @@ def _messages(path: str, reading: Reading, kinds: tuple[str, ...]) -> Iterable[t
                 yield f"{parts.prefix}/{parts.vehicle}", parts.kind, m.data
     except RecordingError as e:
         if count == 0:
-            raise EvaluateError(str(e)) from e
-        reading.warnings.append(f"{e}; evaluating the {count} messages read before")
+            raise InputError(str(e)) from e
+        reading.warnings.append(f"{e}; evaluating the {count} {'/'.join(kinds)} messages read before")
 
 
 def read(truth_path: str, output_path: str) -> Reading:
@@ -322,26 +328,27 @@ def _check(args: argparse.Namespace) -> tuple[SegmentSpec, tuple[str, ...]]:
         raise EvaluateError(f"--plot writes a Rerun recording: give a .rrd file, not {args.plot}")
     for path in (args.input, args.output):
         if not Path(path).is_file():
-            raise EvaluateError(f"{path}: no such file")
+            raise InputError(f"{path}: no such file")
     return SegmentSpec(learning=args.learning, after_switch=args.switch_window), strict
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    """``adaptnav evaluate``: 0 scored, 1 calibration off with ``--strict``, 2 bad arguments or input."""
+    """``adaptnav evaluate``: 0 scored, 1 calibration off with ``--strict`` or an input it cannot evaluate,
+    2 bad arguments."""
     try:
         spec, strict = _check(args)
         reading = read(args.input, args.output)
         if not any(r.truth_t for r in reading.vehicles.values()):
-            raise EvaluateError(f"{args.input}: no truth channel (<prefix>/<vehicle>/truth)")
+            raise InputError(f"{args.input}: no truth channel (<prefix>/<vehicle>/truth)")
         if not any(r.t for r in reading.vehicles.values()):
-            raise EvaluateError(f"{args.output}: no estimate channel (<prefix>/<vehicle>/estimate)")
+            raise InputError(f"{args.output}: no estimate channel (<prefix>/<vehicle>/estimate)")
         rows, notes = score(reading, spec, args.max_truth_gap)
         if not rows:
-            raise EvaluateError("no estimate has a truth record at its time: "
-                                + ("; ".join(notes) or "vehicles do not match"))
+            raise InputError("no estimate has a truth record at its time: "
+                             + ("; ".join(notes) or "vehicles do not match"))
     except EvaluateError as e:
         print(f"adaptnav evaluate: {e}", file=sys.stderr)
-        return 2
+        return 1 if isinstance(e, InputError) else 2
     for w in reading.warnings:
         print(f"adaptnav evaluate: warning: {w}", file=sys.stderr)
     print(METHOD.format(nees=list(NEES_BAND), cov=list(COVERAGE_BAND), learning=spec.learning,
@@ -355,9 +362,10 @@ def run_evaluate(args: argparse.Namespace) -> int:
         try:
             axes = recording_axes(args.input) | recording_axes(args.output)
             n = plot(reading, args.plot, args.max_truth_gap, axes)
-        except OSError as e:
-            print(f"adaptnav evaluate: cannot write {args.plot}: {e.strerror or e}", file=sys.stderr)
-            return 2
+        except (OSError, RuntimeError) as e:  # rerun reports a file it cannot create as RuntimeError
+            reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e).splitlines()[0]
+            print(f"adaptnav evaluate: cannot write {args.plot}: {reason}", file=sys.stderr)
+            return 1
         print(f"wrote {n} error series with their +-2 sigma bands to {args.plot}")
     off = [r for r in rows if r.verdict == "OFF" and r.segment in strict]
     if off:

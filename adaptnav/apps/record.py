@@ -23,7 +23,7 @@ from types import FrameType
 
 import msgspec
 
-from adaptnav.apps.client_options import add_client_arguments, client_settings
+from adaptnav.apps.client_options import add_client_arguments, cannot_connect, client_settings
 
 log = logging.getLogger("adaptnav.record")
 
@@ -129,6 +129,7 @@ def run_record(args: argparse.Namespace) -> int:
     import zenoh
 
     from adaptnav.apps.logs import setup_logging
+    from adaptnav.io.zenoh.config import zenoh_reason
 
     setup_logging()
     try:
@@ -139,7 +140,7 @@ def run_record(args: argparse.Namespace) -> int:
         for key in keys:
             zenoh.KeyExpr(key)
     except (ValueError, zenoh.ZError) as exc:
-        print(f"adaptnav record: {str(exc).splitlines()[0]}", file=sys.stderr)
+        print(f"adaptnav record: {zenoh_reason(exc) if isinstance(exc, zenoh.ZError) else exc}", file=sys.stderr)
         return 2
     stop = threading.Event()
 
@@ -155,7 +156,7 @@ def run_record(args: argparse.Namespace) -> int:
         print(f"adaptnav record: cannot write {args.output}: {exc.strerror or exc}", file=sys.stderr)
         return 1
     except zenoh.ZError as exc:
-        print(f"adaptnav record: cannot connect to {args.connect}: {str(exc).splitlines()[0]}", file=sys.stderr)
+        print(cannot_connect("record", args.connect, exc), file=sys.stderr)
         return 1
     print(f"adaptnav record: recording {', '.join(keys)} from {args.connect} to {args.output}",
           file=sys.stderr, flush=True)

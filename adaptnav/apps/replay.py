@@ -45,6 +45,9 @@ class ReplayStats(IngestStats):
     wall_s: float = 0.0
     input_error: str | None = None
     """Why the input ended early (truncated or damaged), if it did."""
+    truth: int = 0
+    """Messages of the truth channels (``<prefix>/<vehicle>/truth``, a simulated recording's): read,
+    counted among ``ignored``, never given to the estimator."""
 
 
 BATCH = 256
@@ -97,7 +100,15 @@ def replay(input_path: str | os.PathLike[str], output_path: str | os.PathLike[st
     ``progress``: a stream (a terminal) to draw a progress bar on.
     """
     started = time.perf_counter()
-    messages: Iterable[RecordedMessage] = read_recording(input_path)
+    truth = [0]
+
+    def counted(messages: Iterable[RecordedMessage]) -> Iterator[RecordedMessage]:
+        for m in messages:
+            if m.topic.endswith("/truth"):
+                truth[0] += 1
+            yield m
+
+    messages: Iterable[RecordedMessage] = counted(read_recording(input_path))
     bar = None if progress is None else tqdm(total=recording_message_count(input_path), file=progress,
                                              unit="msg", unit_scale=True, desc="replay", mininterval=0.25)
     ingest = Ingest(config)
@@ -123,14 +134,21 @@ def replay(input_path: str | os.PathLike[str], output_path: str | os.PathLike[st
     finally:
         if bar is not None:
             bar.close()
-    return ReplayStats(**vars(ingest.stats), wall_s=time.perf_counter() - started, input_error=input_error)
+    return ReplayStats(**vars(ingest.stats), wall_s=time.perf_counter() - started, input_error=input_error,
+                       truth=min(truth[0], ingest.stats.ignored))
 
 
 def _summary(stats: ReplayStats) -> str:
     rate = f", {stats.samples / stats.wall_s:,.0f} samples/s" if stats.wall_s > 0 else ""
-    return (f"replayed {stats.messages} messages ({stats.samples} samples, {stats.commands} commands, "
-            f"{stats.ignored} ignored): {stats.estimates} estimates, {stats.params} params, "
-            f"{stats.events} events ({stats.rejected} input_rejected) in {stats.wall_s:.2f} s{rate}")
+    read = [f"{stats.samples} samples", f"{stats.commands} commands"]
+    if stats.truth:
+        read.append(f"{stats.truth} truth messages (not estimator input)")
+    others = stats.ignored - stats.truth
+    if others:
+        read.append(f"{others} other messages ignored (not inputs)")
+    return (f"replayed {stats.messages} messages ({', '.join(read)}): {stats.estimates} estimates, "
+            f"{stats.params} params, {stats.events} events ({stats.rejected} input_rejected) in "
+            f"{stats.wall_s:.2f} s{rate}")
 
 
 def run_replay(args: argparse.Namespace) -> int:

@@ -16,7 +16,7 @@ import sys
 import time
 from typing import TYPE_CHECKING
 
-from adaptnav.apps.client_options import client_settings
+from adaptnav.apps.client_options import cannot_connect, client_settings
 from adaptnav.types import is_name
 
 if TYPE_CHECKING:
@@ -70,7 +70,7 @@ def run_replay_zenoh(args: argparse.Namespace) -> int:
     try:
         publisher = WirePublisher(args.connect, args.prefix or "adaptnav", security)
     except zenoh.ZError as exc:
-        print(f"adaptnav replay: cannot connect to {args.connect}: {str(exc).splitlines()[0]}", file=sys.stderr)
+        print(cannot_connect("replay", args.connect, exc), file=sys.stderr)
         return 1
     sent = skipped = 0
     started = time.monotonic()

@@ -23,7 +23,7 @@ from collections import Counter
 from collections.abc import Iterator
 from datetime import date
 
-from adaptnav.apps.client_options import add_client_arguments, client_settings
+from adaptnav.apps.client_options import add_client_arguments, cannot_connect, client_settings
 from adaptnav.types import SensorSample, is_name
 
 
@@ -140,7 +140,7 @@ def run_sensor(args: argparse.Namespace) -> int:
         print(f"adaptnav sensor: cannot write {args.output}: {exc.strerror or exc}", file=sys.stderr)
         return 1
     except zenoh.ZError as exc:
-        print(f"adaptnav sensor: cannot connect to {args.connect}: {str(exc).splitlines()[0]}", file=sys.stderr)
+        print(cannot_connect("sensor", args.connect, exc), file=sys.stderr)
         return 1
     skipped = 0
     try:

@@ -28,7 +28,7 @@ from adaptnav.apps.serve_config import ServiceConfig, defaults
 from adaptnav.engine import Engine
 from adaptnav.io.mcap.recording import RecordingWriter
 from adaptnav.io.statestore import SnapshotStore, default_state_dir
-from adaptnav.io.zenoh.config import redacted
+from adaptnav.io.zenoh.config import redacted, zenoh_reason
 from adaptnav.io.zenoh.daemon import Daemon, DaemonOptions
 from adaptnav.io.zenoh.partition import daemon_name, vehicle_chunks
 
@@ -148,7 +148,7 @@ def run_serve(args: Namespace) -> int:
             print(f"adaptnav serve: {exc}", file=sys.stderr)
             return 2
         except zenoh.ZError as exc:
-            print(f"adaptnav serve: invalid Zenoh settings: {str(exc).splitlines()[0]}", file=sys.stderr)
+            print(f"adaptnav serve: invalid Zenoh settings: {zenoh_reason(exc)}", file=sys.stderr)
             return 2
         if getattr(args, "print_zenoh_config", False):
             print(json.dumps(redacted(daemon.zenoh_settings), indent=2))
@@ -156,7 +156,8 @@ def run_serve(args: Namespace) -> int:
         try:
             daemon.start()
         except zenoh.ZError as exc:
-            print(f"adaptnav serve: cannot listen on {listen}: {str(exc).splitlines()[0]}", file=sys.stderr)
+            print(f"adaptnav serve: cannot listen on {listen}: {zenoh_reason(exc)} (is another `adaptnav serve` "
+                  "running there? give it another --listen)", file=sys.stderr)
             return 1
         stack.callback(daemon.stop)
         print(f"adaptnav serve: listening on {listen}, prefix {config.zenoh.prefix!r}", file=sys.stderr, flush=True)

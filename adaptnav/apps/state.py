@@ -1,19 +1,29 @@
 """``adaptnav state VEHICLE``: ask the running daemon(s) for a vehicle's current state.
 
 The query goes to ``<prefix>/VEHICLE/state`` (``VEHICLE`` may be ``*``: every vehicle of every
-daemon of the fleet) and every reply is printed as one JSON object per line (``--pretty``: indented):
-the last estimate, the parameters in use, the sensors and their presence, the mode, and the
-daemon that serves the vehicle. ``--health`` asks for the daemons' health summaries instead.
-Exit code 0 when the vehicle is known, 1 when no daemon answered or none knows it.
+daemon of the fleet). Each reply is shown for a person by default (:func:`format_state`): the mode,
+the last estimate with its 1-sigma accuracy per axis, the sensors and their part in the structure,
+the daemon that serves the vehicle. ``--json`` prints each reply as the daemon sent it, one JSON
+object per line (``--pretty``: indented, implies ``--json``). ``--health`` asks for the daemons'
+health summaries instead (one line each, or JSON with ``--json``).
+
+The reply's top-level ``mode`` is the vehicle's mode now; ``estimate.mode`` is the mode stamped on
+the last estimate published. They differ after the sensors stop (no sample, so no new estimate: the
+vehicle is in ``memory`` while its last estimate, from when the sensors were in use, says
+``normal``); the view says which is which. Exit code 0 when the vehicle is known, 1 when no daemon
+answered or none knows it.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
+from collections.abc import Mapping, Sequence
+from typing import Any
 
-from adaptnav.apps.client_options import add_client_arguments, client_settings
+from adaptnav.apps.client_options import add_client_arguments, cannot_connect, client_settings
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -21,7 +31,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_client_arguments(p)
     p.add_argument("--health", action="store_true", help="the daemons' health summaries instead")
     p.add_argument("--timeout", type=float, default=2.0, metavar="S", help="how long to wait for replies")
-    p.add_argument("--pretty", action="store_true", help="indented JSON")
+    p.add_argument("--json", action="store_true", help="the replies as JSON, one object per line")
+    p.add_argument("--pretty", action="store_true", help="indented JSON (implies --json)")
 
 
 def query_state(connect: str, selector: str, timeout: float, security: object = None) -> list[dict]:
@@ -43,6 +54,99 @@ def query_state(connect: str, selector: str, timeout: float, security: object = 
     return out
 
 
+def _number(x: Any, unit: str = "") -> str:
+    if not isinstance(x, int | float) or isinstance(x, bool):
+        return "?"
+    return f"{x:.6g}{unit}"
+
+
+def _sigma(variance: Any, unit: str) -> str:
+    if not isinstance(variance, int | float) or not variance >= 0 or not math.isfinite(variance):
+        return "?"
+    return f"{math.sqrt(variance):.3g}{unit}"
+
+
+def _axes(state: Mapping[str, Any], count: int) -> list[str]:
+    axes = state.get("axes")
+    if isinstance(axes, list) and len(axes) == count:
+        return [str(a) for a in axes]
+    return [f"axis{i}" for i in range(count)]
+
+
+def _sensor_line(name: str, s: Mapping[str, Any]) -> str:
+    if s.get("in_use"):
+        part = "in use"
+    elif s.get("isolated"):
+        part = "isolated (a fault)"
+    elif not s.get("alive", True):
+        part = "gone (its liveliness token went)"
+    elif not s.get("commanded_on", True):
+        part = "off by command"
+    else:
+        part = "not used"
+    params = s.get("params") or [{}]
+    kind = params[0].get("kind", "?") if isinstance(params[0], dict) else "?"
+    sigma2 = params[0].get("sigma2") if isinstance(params[0], dict) else None
+    return (f"    {name:<16} {kind:<13} {part:<34} {s.get('samples', 0)} samples, last at t = "
+            f"{_number(s.get('last_t'), ' s')}, sigma2 {_number(sigma2)}")
+
+
+def format_state(state: Mapping[str, Any]) -> str:
+    """One reply of the ``state`` queryable, for a person."""
+    vehicle, daemon = state.get("vehicle", "?"), state.get("daemon", "?")
+    if not state.get("known"):
+        return f"{vehicle}: not known to daemon {daemon}"
+    est = state.get("estimate")
+    mode = state.get("mode", "?")
+    lines = []
+    if not isinstance(est, dict):
+        lines.append(f"{vehicle} (daemon {daemon}): mode {mode}, no estimate yet")
+    else:
+        then = est.get("mode")
+        since = "" if then == mode else f" (since the last estimate, which was {then}: no sample has come since)"
+        lines.append(f"{vehicle} (daemon {daemon}): mode {mode}{since}")
+        position, velocity = est.get("position") or [], est.get("velocity") or []
+        var_p, var_v = est.get("var_position") or [], est.get("var_velocity") or []
+        used = ", ".join(est.get("sensors") or []) or "none"
+        lines.append(f"  last estimate at t = {_number(est.get('t'), ' s')} (seq {est.get('seq', '?')}), "
+                     f"sensors used: {used}")
+        for k, axis in enumerate(_axes(state, len(position))):
+            p = position[k] if k < len(position) else None
+            v = velocity[k] if k < len(velocity) else None
+            sp = _sigma(var_p[k] if k < len(var_p) else None, " m")
+            sv = _sigma(var_v[k] if k < len(var_v) else None, " m/s")
+            lines.append(f"    {axis:<8} position {_number(p, ' m')} (1 sigma {sp}), "
+                         f"velocity {_number(v, ' m/s')} (1 sigma {sv})")
+    sensors = state.get("sensors")
+    if isinstance(sensors, dict) and sensors:
+        lines.append("  sensors:")
+        lines += [_sensor_line(name, s) for name, s in sorted(sensors.items()) if isinstance(s, dict)]
+    states = state.get("states")
+    if isinstance(states, list) and states:
+        lines.append(f"  filter states: {', '.join(map(str, states))}")
+    return "\n".join(lines)
+
+
+def format_health(record: Mapping[str, Any]) -> str:
+    """One daemon's health summary, in one line."""
+    from adaptnav.io.zenoh.health import health_line
+
+    try:
+        line = health_line(record)
+    except (KeyError, TypeError, ValueError):
+        line = json.dumps(record, sort_keys=True)
+    return f"{record.get('daemon', '?')}: {line}"
+
+
+def _print(replies: Sequence[dict], args: argparse.Namespace) -> None:
+    as_json = args.json or args.pretty
+    for reply in replies:
+        if as_json:
+            print(json.dumps(reply, indent=2 if args.pretty else None, sort_keys=True))
+        else:
+            print(format_health(reply) if args.health else format_state(reply))
+
+
 def run_state(args: argparse.Namespace) -> int:
     import zenoh
 
@@ -62,12 +166,12 @@ def run_state(args: argparse.Namespace) -> int:
     try:
         replies = query_state(args.connect, selector, args.timeout, security)
     except zenoh.ZError as exc:
-        print(f"adaptnav state: cannot connect to {args.connect}: {str(exc).splitlines()[0]}", file=sys.stderr)
+        print(cannot_connect("state", args.connect, exc), file=sys.stderr)
         return 1
-    for reply in replies:
-        print(json.dumps(reply, indent=2 if args.pretty else None, sort_keys=True))
+    _print(replies, args)
     if not replies:
-        print(f"adaptnav state: no daemon answered on {selector}", file=sys.stderr)
+        print(f"adaptnav state: no daemon answered on {selector} via {args.connect} within {args.timeout:g} s "
+              "(start one with `adaptnav serve`)", file=sys.stderr)
         return 1
     if not args.health and not any(r.get("known") for r in replies):
         print(f"adaptnav state: no daemon knows vehicle {args.vehicle!r}", file=sys.stderr)

@@ -40,10 +40,14 @@ def _g(x: float) -> str:
     return "unbounded" if math.isinf(x) else f"{x:.6g}"
 
 
+_SQUARED = {"m": "m²", "m/s": "m²/s²"}
+"""A variance's unit from its quantity's."""
+
+
 def _var(label: str, D: float, unit: str, extra: str = "") -> str:
     if math.isinf(D):
         return f"  {label} = unbounded{extra}"
-    return f"  {label} = {D:.6g} {unit}^2  (rms {math.sqrt(D):.6g} {unit}){extra}"
+    return f"  {label} = {D:.6g} {_SQUARED[unit]}  (rms {math.sqrt(D):.6g} {unit}){extra}"
 
 
 def _prior(v: float | None) -> str:
@@ -76,14 +80,14 @@ def _steady_state(ss: SteadyState) -> str:
     if c.learned:
         lines.append(f"  constants learned and removed: {', '.join(c.learned)}")
     if c.unlearned:
-        lines.append(f"  constants not learned: {', '.join(c.unlearned)} (add {_g(c.constant_s)} m^2 to the "
+        lines.append(f"  constants not learned: {', '.join(c.unlearned)} (add {_g(c.constant_s)} m² to the "
                      f"position, {_g(c.constant_v)} to the velocity variance, (6.49)-(6.50))")
     lines.append("  gains K (state x sensor):")
     lines.append("    " + f"{'':<12}" + "".join(f"{s:>14}" for s in ss.sensors))
     for i, st in enumerate(ss.states):
         lines.append("    " + f"{st:<12}" + "".join(f"{ss.K[i, j]:>14.6g}" for j in range(len(ss.sensors))))
     growth = ss.growth_s
-    extra = f" (grows by {growth:.6g} m^2/s, dead reckoning (8.22))" if growth is not None else ""
+    extra = f" (grows by {growth:.6g} m²/s, dead reckoning (8.22))" if growth is not None else ""
     lines.append(_var("position variance D_s", ss.D_s, "m", extra))
     lines.append(_var("velocity variance D_v", ss.D_v, "m/s"))
     poles = sorted(ss.poles, key=lambda z: (abs(z.real), z.imag))
@@ -153,20 +157,22 @@ def _structure(a: StructureAnalysis) -> str:
                  f"{100 * USED_LOSS:g}% rms); {inv} (residual {a.invariance_residual:.4g}, "
                  f"threshold {INVARIANT_RESIDUAL:g})")
     best = a.best_single
-    lines.append(f"  best single sensor: {best.sensors[0]} (D_s {_g(best.D_s)} m^2, "
+    lines.append(f"  best single sensor: {best.sensors[0]} (D_s {_g(best.D_s)} m², "
                  f"rms loss x{_g(best.loss)})")
     if a.alternatives:
         lines.append("  alternatives (rms loss alpha = sqrt(D_s / D_s,opt), (9.43)):")
         for alt in a.alternatives:
             name = " + ".join(alt.sensors)
-            lines.append(f"    {name:<32} D_s {_g(alt.D_s):>12} m^2   alpha {_g(alt.loss)}")
+            lines.append(f"    {name:<32} D_s {_g(alt.D_s):>12} m²   alpha {_g(alt.loss)}")
     return "\n".join(lines)
 
 
 def _criticality(table: Sequence[Mistuning], factors: Sequence[float]) -> str:
     lines = ["criticality: rms growth of the position error when one parameter is designed at",
-             "factor x its true value (velocity error when the position is unbounded);",
-             "in brackets the book's (kappa^-3 + 3 kappa)/4 (§6.5)"]
+             "factor x its true value (velocity error when the position is unbounded)"]
+    if any(m.closed_form is not None for m in table):
+        lines[-1] += ";"
+        lines.append("in brackets the book's sqrt((kappa^-3 + 3 kappa)/4) - 1 (§6.5)")
     header = f"  {'parameter':<18}" + "".join(f"{'x' + format(f, 'g'):>18}" for f in factors)
     lines.append(header)
     params = list(dict.fromkeys(m.parameter for m in table))

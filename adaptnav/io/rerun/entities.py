@@ -7,12 +7,15 @@ Per vehicle ``v`` and axis ``a``::
     /v/a/position/<sensor>       measurements of a position sensor, as points
     /v/a/velocity/...            the same for velocity (velocity sensors' measurements)
     /v/a/acceleration/<sensor>   accelerometer outputs, as points
+    /v/a/error/position          estimate - truth with -2 sigma and +2 sigma around zero (three series; when
+    /v/a/error/velocity          a truth is logged)
     /v/a/innovation/<sensor>     the sample's innovation in units of its predicted sigma, as points
     /v/a/innovation/bounds       the +-2 guides of a normalised innovation
     /v/variance/a/position       log10 of the predicted error variance of the position estimate
     /v/variance/a/velocity       log10 of the predicted error variance of the velocity estimate
-    /v/params/<name>/<owner>     log10 of a spectral parameter, value -+ 2 SE (owner ``motion`` or a
-                                 sensor; ``.../<owner>/<axis>`` when the axes differ)
+    /v/params/<name>/<owner>     log10 of a spectral parameter: value and value + 2 SE (owner ``motion``
+                                 or a sensor; ``.../<owner>/<axis>`` when the axes differ), with
+    /v/params/<name>/<owner>/minus_2se  log10 of value - 2 SE, where that is positive
     /v/mode                      the operating mode, as state changes
     /v/structure/<sensor>        whether the sensor is in use, not used, isolated or gone
     /v/events                    events, as a text log
@@ -31,9 +34,13 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-BAND_NAMES = ("estimate - 2σ", "estimate", "estimate + 2σ")
+BAND_NAMES = ("−2σ", "estimate", "+2σ")
 """Series names of a band entity, in the order of the logged scalars (lower, centre, upper)."""
+ERROR_NAMES = ("−2σ", "estimate − truth", "+2σ")
+"""Series names of an error entity (lower, centre, upper)."""
 
+LOWER_BAND = "minus_2se"
+"""The child entity of a parameter series that holds its value - 2 SE."""
 QUANTITIES = ("position", "velocity")
 TIMELINE = "time"
 """The duration timeline of sample time since the start of the run."""
@@ -54,6 +61,11 @@ def quantity_path(vehicle: str, axis: str, quantity: str) -> str:
 
 def estimate_path(vehicle: str, axis: str, quantity: str) -> str:
     return f"{quantity_path(vehicle, axis, quantity)}/estimate"
+
+
+def error_path(vehicle: str, axis: str, quantity: str) -> str:
+    """The estimate's error against the truth, with its ±2σ band around zero."""
+    return f"/{vehicle}/{axis}/error/{quantity}"
 
 
 def truth_path(vehicle: str, axis: str, quantity: str) -> str:

@@ -11,8 +11,15 @@ The one timeline is ``time``, a *duration*: the sample time in seconds since ``t
 even for epoch times. Rerun has no confidence-band primitive, so each estimate is logged as three
 series of one entity: estimate - 2 sigma, estimate, estimate + 2 sigma, with sigma the square root
 of the predicted error variance. What spans decades (variances, spectral parameters, the fleet's
-sigmas) is logged as its log10, since Rerun 0.41 has no logarithmic axis. The mode and each
-sensor's part in the structure are logged as state changes, only when they change. Entity paths:
+sigmas) is logged as its log10, since Rerun 0.41 has no logarithmic axis; a parameter's value - 2 SE
+is drawn only where it is positive (a log has no room below zero), as an entity of its own, so that
+no legend names a line that is never drawn, and a series with no positive value at all (a B2 of 0)
+is not logged. When a truth is logged for a vehicle, each estimate's error against it (the truth
+interpolated at the estimate's time, from records at most :data:`MAX_TRUTH_GAP_S` apart) is drawn
+with its ±2σ band around zero; estimates ahead of the truth wait for it (at most
+:data:`MAX_PENDING` of them). The mode and each sensor's part in the structure are logged as state
+changes, only when they change. A ``sensor_left`` at or after the end of a simulated run
+(``run_ends``) is the run ending, not a loss: logged at info level, and said so. Entity paths:
 :mod:`adaptnav.io.rerun.entities`; colours: :mod:`adaptnav.io.rerun.styles`.
 
 A logger is not thread-safe: one thread (the daemon's worker) owns it. It never spawns a viewer.
@@ -43,8 +50,13 @@ log = logging.getLogger(__name__)
 _MAX_DURATION_NS = 9_000_000_000 * 1_000_000_000
 """Durations beyond about ±285 years do not fit int64 nanoseconds."""
 _WARNING_EVENTS = frozenset({"sensor_left", "fault", "alarm", "input_rejected"})
-LOG_FLOOR = 1e-2
-"""The lower end of a log10 band is at least value x LOG_FLOOR (value - 2 SE may be <= 0)."""
+MAX_TRUTH_GAP_S = 1.0
+"""The longest interval between two truth records that an estimate's truth is interpolated across."""
+MAX_PENDING = 100_000
+"""Estimates kept waiting for the truth at their time (the oldest go first)."""
+SENSOR_UNITS = {"position": "m", "velocity": "m/s", "acceleration": "m/s²"}
+_SIGMA2_UNITS = {"position": "m²·s", "velocity": "m²/s", "acceleration": "m²/s³"}
+_B2_UNITS = {"position": "m²", "velocity": "m²/s²", "acceleration": "m²/s⁴"}
 
 Array = npt.NDArray[np.float64]
 
@@ -68,11 +80,52 @@ def log10_positive(x: npt.ArrayLike) -> Array:
 
 
 def log10_band(value: npt.ArrayLike, se: npt.ArrayLike) -> Array:
-    """``log10([value - 2 SE, value, value + 2 SE])``, the lower end at least value x :data:`LOG_FLOOR`."""
+    """``log10([value - 2 SE, value, value + 2 SE])``; NaN (not drawn) where an end is not positive."""
     value = np.asarray(value, dtype=np.float64)
     two_se = 2.0 * np.abs(np.asarray(se, dtype=np.float64))
-    lower = np.maximum(value - two_se, value * LOG_FLOOR)
-    return log10_positive(np.stack([lower, value, value + two_se], axis=-1))
+    return log10_positive(np.stack([value - two_se, value, value + two_se], axis=-1))
+
+
+def param_unit(name: str, kind: str | None) -> str | None:
+    """The unit of a sensor's ``sigma2`` or ``B2`` (that of its measured quantity), else None."""
+    table = {"sigma2": _SIGMA2_UNITS, "B2": _B2_UNITS}.get(name)
+    return None if table is None or kind is None else table.get(kind)
+
+
+class _TruthTrack:
+    """A vehicle's truth as logged, kept to draw the estimates' errors against it (trimmed as they are)."""
+
+    def __init__(self) -> None:
+        self.t_ns: list[int] = []
+        self.values: dict[str, list[tuple[float, ...]]] = {q: [] for q in ent.QUANTITIES}
+        self.lo: list[float] = []
+        self.hi: list[float] = []
+        """The smallest and largest position of each axis ever logged (not trimmed)."""
+
+    def add(self, t_ns: int, truth: Truth) -> None:
+        if len(self.lo) != len(truth.position):
+            self.lo, self.hi = list(truth.position), list(truth.position)
+        self.lo = [min(a, b) for a, b in zip(self.lo, truth.position, strict=True)]
+        self.hi = [max(a, b) for a, b in zip(self.hi, truth.position, strict=True)]
+        self.t_ns.append(t_ns)
+        self.values["position"].append(truth.position)
+        self.values["velocity"].append(truth.velocity)
+
+    def arrays(self, n_axes: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        keep = [i for i, p in enumerate(self.values["position"]) if len(p) == n_axes]
+        t = np.array([self.t_ns[i] for i in keep], dtype=np.int64)
+        order = np.argsort(t, kind="stable")
+        return t[order], {q: np.array([v[i] for i in keep], dtype=np.float64).reshape(-1, n_axes)[order]
+                          for q, v in self.values.items()}
+
+    def trim(self, before_ns: int) -> None:
+        """Forget the records before ``before_ns`` but the last one (an estimate there still needs it)."""
+        older = [i for i, t in enumerate(self.t_ns) if t < before_ns]
+        if len(older) > 1 and older[-1] == len(older) - 1:  # the records are in time order up to there
+            cut = len(older) - 1
+            del self.t_ns[:cut]
+            for values in self.values.values():
+                del values[:cut]
 
 
 @dataclass
@@ -102,9 +155,10 @@ class RerunLogger:
     """Logs samples, estimates, truth, parameters and events of any number of vehicles.
 
     ``axes`` optionally names the axes of each vehicle (``{"v1": ["along", "cross"]}``); without
-    a name for a vehicle its axes are ``axis0``, ``axis1``, ... Attach sinks with :meth:`save`
-    and/or :meth:`connect_grpc` before logging. The dashboard blueprint is sent whenever a new
-    vehicle, or a new parameter kind of one, appears.
+    a name for a vehicle its axes are ``axis0``, ``axis1``, ... ``run_ends`` gives, per vehicle, the
+    time a simulated run ends (its last sample): the sensors leaving then are the run ending. Attach
+    sinks with :meth:`save` and/or :meth:`connect_grpc` before logging. The dashboard blueprint is
+    sent whenever a new vehicle, a new parameter kind of one, or its first truth appears.
     """
 
     def __init__(
@@ -116,6 +170,7 @@ class RerunLogger:
         batch_rows: int = 4096,
         max_delay_s: float = 0.25,
         time_origin: float | None = None,
+        run_ends: Mapping[str, float] | None = None,
     ) -> None:
         self.recording = rr.RecordingStream(app_id, recording_id=recording_id)
         self.skipped = 0  # messages not logged: their time does not fit a nanosecond duration
@@ -129,6 +184,11 @@ class RerunLogger:
         self._batch_rows = batch_rows
         self._max_delay_s = max_delay_s
         self._last_send = time.monotonic()
+        self._run_ends = dict(run_ends or {})
+        self._truth: dict[str, _TruthTrack] = {}
+        self._pending: dict[str, tuple[list[int], list[Estimate]]] = {}
+        self._kinds: dict[tuple[str, str], str] = {}
+        self._sent_ranges: dict[str, dict[str, tuple[float, float]]] = {}
 
     # sinks -------------------------------------------------------------------------------------
 
@@ -149,6 +209,7 @@ class RerunLogger:
 
     def log_sample(self, vehicle: str, sensor: str, sample: SensorSample) -> None:
         """A sensor's measurement, one point per axis on the plot of the quantity it measures."""
+        self._kinds[(vehicle, sensor)] = sample.kind
         self._add(("sample", vehicle, sensor, sample.kind, len(sample.value)), sample.t, sample.value)
 
     def log_estimate(self, estimate: Estimate) -> None:
@@ -174,8 +235,18 @@ class RerunLogger:
             self._append(("innovation", vehicle, sensor, used, len(estimate.position)), t_ns, extras["innovation"])
 
     def log_truth(self, vehicle: str, truth: Truth) -> None:
-        """Simulated ground truth of position and velocity."""
-        self._add(("truth", vehicle, len(truth.position)), truth.t, truth)
+        """Simulated ground truth of position and velocity; from the first one on, the vehicle's
+        estimates are drawn against it too (their errors, with the ±2σ band around zero)."""
+        t_ns = self._duration_ns(truth.t)
+        if t_ns is None:
+            return
+        track = self._truth.get(vehicle)
+        if track is None:
+            track = self._truth[vehicle] = _TruthTrack()
+            if vehicle in self._vehicles:
+                self._send_blueprint()
+        track.add(t_ns, truth)
+        self._append(("truth", vehicle, len(truth.position)), t_ns, truth)
 
     def log_params(self, report: ParamReport) -> None:
         """Every reported spectral parameter as log10 of value -+ 2 SE (three series, like a band)."""
@@ -223,8 +294,16 @@ class RerunLogger:
             log.warning("Rerun sink not flushed: %s", exc)
 
     def close(self) -> None:
-        """Flush and detach from the sinks (the ``.rrd`` file is complete afterwards)."""
+        """Flush and detach from the sinks (the ``.rrd`` file is complete afterwards); estimates still
+        waiting for a truth at their time are not drawn against it."""
         self.flush()
+        self._pending.clear()
+        truth_grew = any(len(t.lo) and {a: r for a, r in self._sent_ranges.get(v, {}).items()} !=
+                         dict(zip(self._vehicles[v].axes, zip(t.lo, t.hi, strict=False), strict=False))
+                         for v, t in self._truth.items() if v in self._vehicles)
+        if truth_grew:  # the position plots' ranges follow the whole truth
+            self._send_blueprint()
+            self.recording.flush()
         self.recording.disconnect()
 
     def maybe_send(self) -> None:
@@ -303,18 +382,58 @@ class RerunLogger:
             for k, axis in enumerate(axes):
                 path = ent.estimate_path(vehicle, axis, quantity)
                 self._style(path, rr.SeriesLines, colors=[styles.BAND, styles.ESTIMATE, styles.BAND],
-                            widths=[1.0, 2.0, 1.0], names=list(ent.BAND_NAMES))
+                            widths=[styles.BAND_WIDTH, styles.ESTIMATE_WIDTH, styles.BAND_WIDTH],
+                            names=list(ent.BAND_NAMES))
                 self._send_scalars(path, t_ns, bands[:, k, :])
                 var_path = ent.variance_path(vehicle, axis, quantity)
                 unit = "m²" if quantity == "position" else "m²/s²"
-                self._style(var_path, rr.SeriesLines, colors=[styles.VARIANCE[quantity]], widths=[1.5],
-                            names=[f"{axis} {quantity} [log10 {unit}]"])
+                self._style(var_path, rr.SeriesLines, colors=[styles.colour(styles.VARIANCE[quantity], k)],
+                            widths=[1.5], names=[f"{axis} {quantity} [log10 {unit}]"])
                 self._send_scalars(var_path, t_ns, log10_positive(variance[:, k]))
+        self._send_errors(vehicle, axes, t_ns, items)
         path = ent.fleet_sigma_path(vehicle)
         index = sorted(self._vehicles).index(vehicle)
         self._style(path, rr.SeriesLines, colors=[styles.colour(styles.VEHICLES, index)], widths=[1.5],
                     names=[vehicle])
         self._send_scalars(path, t_ns, 0.5 * log10_positive(variances["position"].max(axis=1)))
+
+    def _send_errors(self, vehicle: str, axes: Sequence[str], t_ns: np.ndarray, items: list[Estimate]) -> None:
+        """Each estimate's error against the truth at its time, with its ±2σ band around zero."""
+        track = self._truth.get(vehicle)
+        if track is None:
+            return
+        waiting_t, waiting = self._pending.pop(vehicle, ([], []))
+        t_all = np.concatenate([np.array(waiting_t, dtype=np.int64), t_ns])
+        items = waiting + items
+        tt, truth = track.arrays(len(axes))
+        if tt.size < 2:
+            ahead = np.ones(t_all.size, dtype=bool)
+        else:
+            ahead = t_all > tt[-1]
+            i = np.clip(np.searchsorted(tt, t_all), 1, tt.size - 1)
+            gap_ok = (tt[i] - tt[i - 1]) <= seconds_to_ns(MAX_TRUTH_GAP_S)
+            exact = (tt[i] == t_all) | (tt[i - 1] == t_all)
+            now = ~ahead & (t_all >= tt[0]) & (gap_ok | exact)
+            if now.any():
+                t_now = t_all[now]
+                chosen = [e for e, take in zip(items, now, strict=True) if take]
+                for quantity in ent.QUANTITIES:
+                    centres = np.array([getattr(e, quantity) for e in chosen], dtype=np.float64)
+                    variance = np.array([getattr(e, f"var_{quantity}") for e in chosen], dtype=np.float64)
+                    at = np.column_stack([np.interp(t_now, tt, truth[quantity][:, a]) for a in range(len(axes))])
+                    bands = band(centres - at, variance)
+                    for k, axis in enumerate(axes):
+                        path = ent.error_path(vehicle, axis, quantity)
+                        self._style(path, rr.SeriesLines, colors=[styles.BAND, styles.ESTIMATE, styles.BAND],
+                                    widths=[styles.BAND_WIDTH, styles.ESTIMATE_WIDTH, styles.BAND_WIDTH],
+                                    names=list(ent.ERROR_NAMES))
+                        self._send_scalars(path, t_now, bands[:, k, :])
+        if ahead.any():
+            keep = np.flatnonzero(ahead)[-MAX_PENDING:]
+            self._pending[vehicle] = ([int(t_all[j]) for j in keep], [items[j] for j in keep])
+            track.trim(int(t_all[keep[0]]))
+        elif t_all.size:
+            track.trim(int(t_all.max()))
 
     def _send_innovations(self, key: tuple[Any, ...], t_ns: np.ndarray, items: list[Any]) -> None:
         vehicle, sensor, used, n_axes = key
@@ -330,7 +449,7 @@ class RerunLogger:
             self._send_scalars(path, t_ns, values[:, k])
             guide = ent.innovation_path(vehicle, axis, "bounds")
             self._style(guide, rr.SeriesLines, colors=[styles.GUIDE, styles.GUIDE], widths=[1.0, 1.0],
-                        names=["-2", "+2"])
+                        names=["−2σ guide", "+2σ guide"])
             self._send_scalars(guide, ends, np.array([[-2.0, 2.0], [-2.0, 2.0]]))
 
     def _send_truth(self, key: tuple[Any, ...], t_ns: np.ndarray, items: list[Any]) -> None:
@@ -340,7 +459,7 @@ class RerunLogger:
             values = np.array([getattr(truth, quantity) for truth in items], dtype=np.float64)
             for k, axis in enumerate(axes):
                 path = ent.truth_path(vehicle, axis, quantity)
-                self._style(path, rr.SeriesLines, colors=[styles.TRUTH], names=["truth"], widths=[1.0])
+                self._style(path, rr.SeriesLines, colors=[styles.TRUTH], names=["truth"], widths=[styles.TRUTH_WIDTH])
                 self._send_scalars(path, t_ns, values[:, k])
 
     def _send_params(self, key: tuple[Any, ...], t_ns: np.ndarray, items: list[Any]) -> None:
@@ -357,21 +476,35 @@ class RerunLogger:
                         values.append((value, se))
         for (name, owner, axis), (rows, values) in series.items():
             path = ent.params_path(vehicle, name, owner, axis)
+            value, se = np.array(values, dtype=np.float64).T
+            bands = log10_band(value, se)
+            if path not in self._styled and not np.isfinite(bands[:, 1]).any():
+                continue  # never positive (a B2 of 0): no line to draw, so no legend entry either
             label = owner if axis is None else f"{owner} {axis}"
+            unit = param_unit(name, self._kinds.get((vehicle, owner)))
+            named = f"{label} [{unit}]" if unit else label
             index = 0 if owner == "motion" or view is None else 1 + self._sensor_index(view, owner)
             line = styles.ESTIMATE if index == 0 else styles.colour(styles.SENSORS, index - 1)
             light = styles.light(line)
-            self._style(path, rr.SeriesLines, colors=[light, line, light], widths=[1.0, 2.0, 1.0],
-                        names=[f"{label} - 2 SE", label, f"{label} + 2 SE"])
-            value, se = np.array(values, dtype=np.float64).T
-            self._send_scalars(path, t_ns[rows], log10_band(value, se))
+            self._style(path, rr.SeriesLines, colors=[line, light], widths=[2.0, 1.0],
+                        names=[named, f"{label} +2 SE"])
+            self._send_scalars(path, t_ns[rows], bands[:, 1:])
+            lower = f"{path}/{ent.LOWER_BAND}"
+            if lower in self._styled or np.isfinite(bands[:, 0]).any():  # value - 2 SE > 0 somewhere
+                self._style(lower, rr.SeriesLines, colors=[light], widths=[1.0], names=[f"{label} −2 SE"])
+                self._send_scalars(lower, t_ns[rows], bands[:, 0])
 
     def _send_events(self, key: tuple[Any, ...], t_ns: np.ndarray, items: list[Any]) -> None:
         (vehicle,) = key
         texts, levels = [], []
-        for event in items:
-            head = f"{event.type} {event.sensor}" if event.sensor else event.type
+        end = self._run_ends.get(vehicle)
+        for event, t in zip(items, t_ns, strict=True):
+            head = f"{t / 1e9:.1f} s  {event.type} {event.sensor}" if event.sensor else f"{t / 1e9:.1f} s  {event.type}"
             code = f" [{event.code}]" if event.code else ""
+            if event.type == EventType.SENSOR_LEFT and end is not None and event.t >= end:
+                texts.append(f"{head}{code}: the simulation ended (its publisher closed), not a loss")
+                levels.append(str(rr.TextLogLevel.INFO))
+                continue
             texts.append(f"{head}{code}: {event.detail}" if event.detail else head + code)
             levels.append(str(rr.TextLogLevel.WARN if event.type in _WARNING_EVENTS else rr.TextLogLevel.INFO))
         columns = rr.TextLog.columns(text=texts, level=levels)
@@ -425,8 +558,17 @@ class RerunLogger:
 
     def _send_blueprint(self) -> None:
         vehicles = sorted(self._vehicles)
+        span = None
+        if self._run_ends and self._origin_ns is not None:
+            span = (seconds_to_ns(max(self._run_ends.values())) - self._origin_ns) / 1e9
+        ranges = {v: {axis: (lo, hi) for axis, lo, hi in zip(self._vehicles[v].axes, track.lo, track.hi,
+                                                               strict=False) if math.isfinite(lo + hi)}
+                  for v, track in self._truth.items() if v in self._vehicles and
+                  len(track.lo) == len(self._vehicles[v].axes)}
+        self._sent_ranges = ranges
         blueprint = build_blueprint(vehicles, {v: self._vehicles[v].axes for v in vehicles},
-                                    {v: self._vehicles[v].params for v in vehicles})
+                                    {v: self._vehicles[v].params for v in vehicles}, errors=set(self._truth),
+                                    span_s=span, truth_ranges=ranges)
         self.recording.send_blueprint(blueprint, make_active=True, make_default=True)
 
     def _style(self, path: str, archetype: type[rr.SeriesLines] | type[rr.SeriesPoints], **style: Any) -> None:

@@ -2,19 +2,27 @@
 
 Every series gets an explicit colour and name, so a legend's swatch is the colour of its line. A
 sensor has one colour on every plot of its vehicle (its measurements, its innovations, its lane in
-the structure timeline); the estimate is blue with a light-blue ±2σ band, the truth green.
+the structure timeline); the estimate is a thick blue line, its ±2σ band two thin pale-yellow lines
+(another hue and another width, so the band never blends into the estimate), the truth a bright
+green line drawn over them. Each axis has its own colours on the variance plot.
 """
 
 from __future__ import annotations
 
 from adaptnav.types import Mode
 
-ESTIMATE = [0, 90, 255]
-BAND = [120, 170, 255]
-TRUTH = [0, 170, 0]
+ESTIMATE = [30, 110, 255]
+ESTIMATE_WIDTH = 2.5
+BAND = [235, 215, 120]
+BAND_WIDTH = 1.0
+TRUTH = [40, 220, 40]
+TRUTH_WIDTH = 1.5
 GUIDE = [150, 150, 150]
-VARIANCE = {"position": [0, 90, 255], "velocity": [230, 120, 0]}
-"""Predicted-variance lines by quantity (axes are told apart by their names)."""
+VARIANCE = {
+    "position": ([30, 110, 255], [0, 200, 220], [150, 110, 255], [120, 200, 255]),
+    "velocity": ([240, 130, 0], [230, 40, 40], [200, 170, 0], [255, 120, 170]),
+}
+"""Predicted-variance lines by quantity, one colour per axis (blues for position, reds for velocity)."""
 SENSORS = ([255, 110, 0], [200, 0, 160], [140, 90, 0], [0, 150, 160], [230, 30, 30], [90, 60, 200],
            [0, 120, 60], [120, 120, 0])
 """Sensor colours, by the order in which a vehicle's sensors first appear."""

@@ -182,3 +182,20 @@ def open_session(config: zenoh.Config) -> zenoh.Session:
         zenoh.init_log_from_env_or("error")
         _logging_initialised = True
     return zenoh.open(config)
+
+
+_RUST_LOCATION = re.compile(r"\s+at\s+\S+\.rs:\d+\.?")
+_IN_USE = re.compile(r"address already in use", re.IGNORECASE)
+_NO_ROUTE = re.compile(r"unable to connect to any of", re.IGNORECASE)
+
+
+def zenoh_reason(exc: BaseException) -> str:
+    """A Zenoh error as one line for a person: no Rust source location (``at .../foo.rs:61``),
+    and the common causes said plainly (an address already in use, nothing listening)."""
+    text = str(exc)
+    if _IN_USE.search(text):
+        return "the address is already in use"
+    if _NO_ROUTE.search(text):
+        return "nothing answers there"
+    text = _RUST_LOCATION.sub("", text).strip()
+    return (text.splitlines() or ["Zenoh error"])[0].rstrip(".")
