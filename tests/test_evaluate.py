@@ -98,13 +98,30 @@ def test_plot_writes_each_axis_error_with_its_two_sigma_band(recorded, capsys):
     (lambda d: (str(d / "true.mcap"), str(d / "true.mcap")), "no truth channel"),
     (lambda d: (str(d / "in.mcap"), str(d / "in.mcap")), "no estimate channel"),
     (lambda d: (str(d / "text.mcap"), str(d / "true.mcap")), "not an MCAP file"),
+    (lambda d: (str(d / "cut.mcap"), str(d / "true.mcap")), "truncated"),
 ])
-def test_unreadable_input_exits_2_with_a_one_line_reason(recorded, capsys, make, reason):
+def test_an_input_it_cannot_evaluate_exits_1_with_a_one_line_reason(recorded, capsys, make, reason):
+    """The CLI's policy: 1 = could not do its work (2 is for usage errors)."""
     d, _, _ = recorded
     (d / "text.mcap").write_text("not a recording\n")
-    assert run_evaluate(_args(*make(d))) == 2
+    (d / "cut.mcap").write_bytes((d / "in.mcap").read_bytes()[:5000])  # cut before anything is readable
+    assert run_evaluate(_args(*make(d))) == 1
     err = capsys.readouterr().err.strip()
     assert reason in err and "\n" not in err
+
+
+def test_the_console_command_on_a_missing_or_cut_file_exits_1_in_one_line(recorded, tmp_path):
+    import subprocess
+    import sys
+
+    d, _, _ = recorded
+    (tmp_path / "cut.mcap").write_bytes((d / "in.mcap").read_bytes()[:5000])
+    for inputs in (("missing.mcap", str(d / "true.mcap")), (str(tmp_path / "cut.mcap"), str(d / "true.mcap"))):
+        result = subprocess.run([sys.executable, "-m", "adaptnav.apps.cli", "evaluate", *inputs],
+                                capture_output=True, text=True, timeout=120)
+        assert result.returncode == 1, result.stderr
+        assert len(result.stderr.strip().splitlines()) == 1 and "Traceback" not in result.stderr
+        assert ".rs:" not in result.stderr
 
 
 @pytest.mark.parametrize("extra, reason", [
@@ -117,6 +134,12 @@ def test_bad_arguments_exit_2(recorded, capsys, extra, reason):
     d, _, _ = recorded
     assert run_evaluate(_args(str(d / "in.mcap"), str(d / "true.mcap"), *extra)) == 2
     assert reason in capsys.readouterr().err
+
+
+def test_a_plot_it_cannot_write_exits_1(recorded, capsys):
+    d, _, _ = recorded
+    assert run_evaluate(_args(str(d / "in.mcap"), str(d / "true.mcap"), "--plot", str(d / "no" / "x.rrd"))) == 1
+    assert "cannot write" in capsys.readouterr().err
 
 
 def test_segments_from_the_events_a_replay_published():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import socket
+import sys
 from argparse import Namespace
 from pathlib import Path
 
@@ -10,7 +11,16 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from adaptnav.apps.demo import calibration_scores, calibration_warnings, position_accuracy, run_demo
+import adaptnav.apps.demo as demo
+from adaptnav.apps.demo import (
+    calibration_scores,
+    calibration_warnings,
+    position_accuracy,
+    run_demo,
+    verdict_line,
+    viewer_command,
+)
+from adaptnav.evaluation.scoring import Score, verdict
 from adaptnav.io.rerun.readback import entity_rows
 from adaptnav.sim import TruthTrack, load_scenario, simulate
 from adaptnav.types import Estimate
@@ -40,12 +50,21 @@ def test_demo_estimates_every_sample_and_writes_the_recording(
     assert n_samples == 60 * (1 + 5)  # radio at 1 Hz, doppler at 5 Hz
     assert f"sent {n_samples} samples" in out
     assert f"received {n_samples} estimates" in out
-    assert "2 sensor_left" in out  # the publisher leaving at the end drops both tokens
+    # the publisher leaving at the end drops both tokens: said to be the simulation's end, not a loss
+    assert "2 sensor_left at t = 59.8 s: the simulation ended, its publisher closed; not a loss" in out
     assert "accuracy over the second half of the run (t >= 30 s)" in out
+    lines = out.splitlines()
     for axis in ("along", "cross"):
-        line = next(line for line in out.splitlines() if f"aircraft/{axis}:" in line)
-        assert "RMS position error" in line and "predicted RMS sigma" in line
-        assert "calibration mean(err²/var)" in line
+        i = next(i for i, line in enumerate(lines) if f"aircraft/{axis}:" in line)
+        assert "RMS position error" in lines[i] and "predicted RMS sigma" in lines[i]
+        verdict = lines[i + 1].split()
+        assert verdict[0] == "calibration" and verdict[1].rstrip(":") in ("ok", "few", "OFF")  # evaluate's
+        assert "mean(err²/var)" in lines[i + 1] and "(band 0.85-1.2)" in lines[i + 1] and "±" in lines[i + 1]
+        assert "inside 2σ" in lines[i + 1] and "effectively independent samples" in lines[i + 1]
+    assert f"(open it with: {viewer_command(args.rrd)})" in out
+    texts = [r.value[0] for r in entity_rows(args.rrd, "TextLog:text")["/aircraft/events"]]
+    assert not [t for t in texts if "filter uses nothing" in t]  # the end is not shown as a loss
+    assert sum("the simulation ended" in t for t in texts) == 2
 
     rows = entity_rows(args.rrd)
     estimates = [r.value for r in rows["/aircraft/along/position/estimate"]]
@@ -131,3 +150,44 @@ def test_the_demo_says_plainly_when_the_predicted_sigma_is_off_by_a_quarter(scal
     assert bool(warnings) is flagged
     if flagged:
         assert "calibration is OFF for v/x" in warnings[0] and "not to be trusted" in warnings[0]
+
+
+def _score(nees: float, nees_se: float, coverage: float = 0.954, coverage_se: float = 0.01) -> Score:
+    return Score(n=1000, n_eff=200.0, tau=1.0, duration=100.0, mse=1.0, rmse=1.0, nees=nees, nees_se=nees_se,
+                 coverage=coverage, coverage_se=coverage_se)
+
+
+@pytest.mark.parametrize(("score", "call"), [(_score(1.0, 0.05), "ok"), (_score(0.7, 0.1), "few"),
+                                             (_score(0.5, 0.05), "OFF")])
+def test_the_verdict_line_is_evaluates(score: Score, call: str) -> None:
+    assert verdict(score) == call
+    line = verdict_line(score)
+    assert line.startswith(f"calibration {call}") and "200 effectively independent samples" in line
+    assert f"{score.nees:.3g} ± {score.nees_se:.2g} (band 0.85-1.2)" in line
+    assert bool(calibration_warnings({("v", "x"): score})) is (call == "OFF")
+
+
+@pytest.mark.parametrize(("call", "code"), [("ok", 0), ("few", 0), ("OFF", 1)])
+def test_strict_exits_1_exactly_when_an_axis_is_off(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                    capsys: pytest.CaptureFixture[str], call: str, code: int) -> None:
+    score = {"ok": _score(1.0, 0.05), "few": _score(0.7, 0.1), "OFF": _score(0.5, 0.05)}[call]
+    monkeypatch.setattr(demo, "calibration_scores", lambda *a, **k: {"along": score, "cross": _score(1.0, 0.05)})
+    assert run_demo(_args(tmp_path, duration=20.0, strict=True)) == code
+    out = capsys.readouterr().out
+    assert f"calibration {call}" in out
+    assert run_demo(_args(tmp_path, duration=20.0, strict=False)) == 0  # without --strict: said, not failed
+
+
+def test_the_viewer_command_is_the_one_beside_this_python(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    venv = tmp_path / "venv" / "bin"
+    venv.mkdir(parents=True)
+    (venv / "python").write_text("")
+    monkeypatch.setattr("sys.executable", str(venv / "python"))
+    monkeypatch.chdir(tmp_path)
+    assert viewer_command("run.rrd") == f"{sys.executable} -m rerun run.rrd"  # no rerun script there
+    script = venv / "rerun"
+    script.write_text("#!/bin/sh\n")
+    script.chmod(0o755)
+    assert viewer_command("my run.rrd") == "venv/bin/rerun 'my run.rrd'"  # relative below the working dir
+    monkeypatch.chdir(tmp_path / "venv")
+    assert viewer_command("a.rrd") == "bin/rerun a.rrd"

@@ -16,7 +16,7 @@ from adaptnav.config import EngineConfig
 from adaptnav.engine import Engine
 from adaptnav.io.mcap.recording import seconds_to_ns
 from adaptnav.io.rerun.blueprint import build_blueprint, save_blueprint
-from adaptnav.io.rerun.log import LOG_FLOOR, RerunLogger, band, log10_band
+from adaptnav.io.rerun.log import RerunLogger, band, log10_band
 from adaptnav.io.rerun.readback import entity_rows
 from adaptnav.types import Code, Command, Estimate, Event, ParamReport, ParamValue, SensorSample, Truth
 
@@ -85,7 +85,8 @@ def test_recording_and_blueprint_are_in_the_file(logged: tuple[Path, dict[str, l
     path, _ = logged
     reader = RrdReader(path)
     assert [(r.application_id, r.recording_id) for r in reader.recordings()] == [("adaptnav", "test-run")]
-    assert [b.application_id for b in reader.blueprints()] == ["adaptnav"]
+    # sent with the vehicle, and again at the end with the position plots' ranges around the whole truth
+    assert {b.application_id for b in reader.blueprints()} == {"adaptnav"}
 
 
 def test_every_sample_estimate_and_truth_has_its_row(logged: tuple[Path, dict[str, list]], rows) -> None:
@@ -174,9 +175,11 @@ def test_parameters_are_log10_bands_one_plot_per_kind(logged, rows) -> None:
     assert run["params"]
     reported = [(p.sensors["gps"]["sigma2"].value, p.sensors["gps"]["sigma2"].se) for p in run["params"]]
     got = _values(rows, "/v1/params/sigma2/gps")
-    expected = [[math.log10(max(v - 2 * se, v * LOG_FLOOR)), math.log10(v), math.log10(v + 2 * se)]
-                for v, se in reported]
+    expected = [[math.log10(v), math.log10(v + 2 * se)] for v, se in reported]
     np.testing.assert_allclose(got, expected, rtol=1e-12)
+    lower = _values(rows, "/v1/params/sigma2/gps/minus_2se")[:, 0]  # value - 2 SE, only where it is positive
+    expected_lower = [math.log10(v - 2 * se) if v > 2 * se else math.nan for v, se in reported]
+    np.testing.assert_allclose(lower, expected_lower, rtol=1e-12)
     kinds = {entity.split("/")[3] for entity in rows if entity.startswith("/v1/params/")}
     assert {"sigma2", "C2", "beta"} <= kinds
 
@@ -186,13 +189,15 @@ def test_events_are_a_text_log_with_levels_and_codes(logged) -> None:
     texts = [r.value[0] for r in entity_rows(path, "TextLog:text")["/v1/events"]]
     levels = [r.value[0] for r in entity_rows(path, "TextLog:level")["/v1/events"]]
     assert len(texts) == len(run["events"])
-    assert texts[-1] == "input_rejected gps [not_json]: not JSON" and levels[-1] == "WARN"
+    assert texts[-1].endswith("s  input_rejected gps [not_json]: not JSON") and levels[-1] == "WARN"
+    assert texts[0].startswith("0.0 s  ")  # the time leads the text: the viewer's time column is too narrow
     assert levels[0] == "INFO"  # sensor_joined
 
 
-def test_log10_band_keeps_the_lower_end_positive() -> None:
+def test_log10_band_leaves_out_a_lower_end_below_zero() -> None:
     np.testing.assert_allclose(log10_band(100.0, 10.0), np.log10([80.0, 100.0, 120.0]))
-    np.testing.assert_allclose(log10_band(100.0, 400.0), np.log10([100.0 * LOG_FLOOR, 100.0, 900.0]))
+    lower, value, upper = log10_band(100.0, 400.0)
+    assert np.isnan(lower) and (value, upper) == pytest.approx((2.0, math.log10(900.0)))  # no clamp line
     assert np.isnan(log10_band(-1.0, 0.0)).all()  # not positive: a gap, never an error
 
 
@@ -271,8 +276,78 @@ def test_a_new_parameter_kind_extends_the_dashboard(tmp_path: Path) -> None:
     logger.log_params(ParamReport("v1", 0.0, {"A2": ParamValue(0.5, 0.1)}, {"p": {"sigma2": ParamValue(2.0, 0.0)}}))
     logger.close()
     rows = entity_rows(path)
-    np.testing.assert_allclose(rows["/v1/params/A2/motion"][0].value, np.log10([0.3, 0.5, 0.7]))
+    np.testing.assert_allclose(rows["/v1/params/A2/motion"][0].value, np.log10([0.5, 0.7]))
+    np.testing.assert_allclose(rows["/v1/params/A2/motion/minus_2se"][0].value, np.log10([0.3]))
+
     # a blueprint is sent again with a plot for the new kind (a store of its own; the newest is active)
     count = len(RrdReader(path).blueprints())
     origins = [{v["space_origin"][0] for v in _views(path, i).values()} for i in range(count)]
     assert any("/v1/params/A2" in o for o in origins) and not all("/v1/params/A2" in o for o in origins)
+
+
+def test_errors_against_the_truth_with_their_band_around_zero(logged, rows) -> None:
+    _, run = logged
+    drawn = _drawn(run["estimates"])
+    t_truth = np.array([tr.t for tr in run["truth"]]) - T0
+    for k, axis in enumerate(("along", "cross")):
+        errors = _values(rows, f"/v1/{axis}/error/position")
+        times = np.array([r.time_ns for r in rows[f"/v1/{axis}/error/position"]]) / 1e9
+        # every drawn estimate but the last (after the last truth record: it waits for one, in vain)
+        assert len(drawn) - 1 <= len(errors) <= len(drawn)
+        paired = drawn[:len(errors)]
+        truth = np.interp(times, t_truth, [tr.position[k] for tr in run["truth"]])
+        np.testing.assert_allclose(errors[:, 1], [e.position[k] for e in paired] - truth, rtol=0, atol=1e-6)
+        two_sigma = 2.0 * np.sqrt([e.var_position[k] for e in paired])
+        np.testing.assert_allclose(errors[:, 2], errors[:, 1] + two_sigma, rtol=1e-9, atol=1e-6)
+        np.testing.assert_allclose(errors[:, 0], errors[:, 1] - two_sigma, rtol=1e-9, atol=1e-6)
+
+
+def _series_names(path: Path) -> dict[str, list[str]]:
+    return {entity: rows[0].value for entity, rows in entity_rows(path, "SeriesLines:names").items()} | {
+        entity: rows[0].value for entity, rows in entity_rows(path, "SeriesPoints:names").items()}
+
+
+def test_every_series_is_named_and_a_series_that_is_never_drawn_is_not_logged(tmp_path: Path) -> None:
+    path = tmp_path / "names.rrd"
+    logger = RerunLogger("n", axes={"v1": ["x"]}).save(path)
+    logger.log_sample("v1", "gps", SensorSample(0.0, "position", (1.0,)))
+    logger.log_estimate(Estimate("v1", 0.0, 0, (1.0,), (0.0,), (4.0,), (1.0,), ("gps",), "normal"))
+    logger.log_params(ParamReport("v1", 0.0, {"C2": ParamValue(100.0, 80.0)},
+                                  {"gps": {"sigma2": ParamValue(2.0, 0.1), "B2": ParamValue(0.0, 0.0)}}))
+    logger.close()
+    names = _series_names(path)
+    assert "/v1/params/B2/gps" not in names  # log10 of 0: no line, so no legend entry either
+    assert names["/v1/params/sigma2/gps"] == ["gps [m²·s]", "gps +2 SE"]  # the unit of a position meter's
+    assert "/v1/params/C2/motion/minus_2se" not in names  # 100 - 2 x 80 < 0: nothing to draw below
+    assert names["/v1/x/position/gps"] == ["gps"] and names["/v1/x/position/estimate"] == ["−2σ", "estimate", "+2σ"]
+    rows = entity_rows(path)
+    assert all(entity in names for entity in rows)  # every series logged has its names
+
+
+def test_the_sensors_leaving_at_the_end_of_a_simulated_run_are_said_to_be_that(tmp_path: Path) -> None:
+    path = tmp_path / "end.rrd"
+    logger = RerunLogger("e", axes={"v1": ["x"]}, run_ends={"v1": 10.0}).save(path)
+    logger.log_estimate(Estimate("v1", 0.0, 0, (1.0,), (0.0,), (4.0,), (1.0,), ("gps",), "normal"))
+    logger.log_event(Event("v1", 5.0, "sensor_left", "gps", "liveliness; filter uses nothing", Code.LIVELINESS))
+    logger.log_event(Event("v1", 10.0, "sensor_left", "gps", "liveliness; filter uses nothing", Code.LIVELINESS))
+    logger.close()
+    texts = [r.value[0] for r in entity_rows(path, "TextLog:text")["/v1/events"]]
+    levels = [r.value[0] for r in entity_rows(path, "TextLog:level")["/v1/events"]]
+    assert "filter uses nothing" in texts[0] and levels[0] == "WARN"  # during the run: a loss
+    assert "the simulation ended" in texts[1] and "uses nothing" not in texts[1] and levels[1] == "INFO"
+
+
+def test_titles_carry_units_and_a_truth_adds_the_error_plots(tmp_path: Path) -> None:
+    from adaptnav.io.rerun.blueprint import axis_end, readable_range
+
+    path = save_blueprint(tmp_path / "t.rbl", ["v1"], {"v1": ["x"]}, errors={"v1"})
+    names = {v["display_name"][0] for v in _views(path).values() if v.get("display_name")}
+    assert {"x: position [m]", "x: velocity [m/s]", "x: position error [m]", "x: velocity error [m/s]",
+            "x: innovations [predicted σ]", "predicted error variance [log10 m², log10 m²/s²]",
+            "C2 [log10 m²/s²]", "beta [log10 1/s]", "sigma2 [log10, unit in legend]",
+            "predicted position σ of each vehicle [log10 m]"} <= names
+    for lo, hi in ((0.0, 2340.0), (-5.0, 5.0), (1e5, 1e5 + 3.0)):  # 2 to 5 powers of ten: labelled
+        a, b = readable_range(lo, hi)
+        ratio = (b - a) / 10.0 ** math.floor(math.log10(b - a))
+        assert a < lo and b > hi and 2.0 <= ratio <= 5.0 + 1e-9
+    assert axis_end(599.8) > 600.0 and axis_end(100.0) == pytest.approx(103.0)

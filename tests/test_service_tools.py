@@ -185,17 +185,27 @@ def test_state_asks_the_daemon(daemon: tuple[Daemon, str]) -> None:
         session.put("adaptnav/v1/sensor/gps", _sample(0))
         list(session.get("adaptnav/*/state", timeout=2.0))
         time.sleep(0.2)
-    known = subprocess.run(_cli("state", "v1", "--connect", endpoint), env=ENV, capture_output=True, text=True,
-                           timeout=60)
+    known = subprocess.run(_cli("state", "v1", "--connect", endpoint, "--json"), env=ENV, capture_output=True,
+                           text=True, timeout=60)
     assert known.returncode == 0, known.stderr
     state = json.loads(known.stdout)
     assert state["known"] and state["estimate"]["t"] == 10.0 and state["daemon"] == "adaptnavd"
+    pretty = subprocess.run(_cli("state", "v1", "--connect", endpoint, "--pretty"), env=ENV, capture_output=True,
+                            text=True, timeout=60)
+    assert json.loads(pretty.stdout) == state and pretty.stdout.count("\n") > 5  # --pretty: indented JSON
+    view = subprocess.run(_cli("state", "v1", "--connect", endpoint), env=ENV, capture_output=True, text=True,
+                          timeout=60)
+    assert view.returncode == 0 and view.stdout.startswith("v1 (daemon adaptnavd): mode "), view.stdout
+    assert "last estimate at t = 10 s" in view.stdout and "gps" in view.stdout and "{" not in view.stdout
     unknown = subprocess.run(_cli("state", "nobody", "--connect", endpoint), env=ENV, capture_output=True,
                              text=True, timeout=60)
     assert unknown.returncode == 1 and "no daemon knows vehicle 'nobody'" in unknown.stderr
-    health = subprocess.run(_cli("state", "--health", "--connect", endpoint), env=ENV, capture_output=True,
-                            text=True, timeout=60)
+    health = subprocess.run(_cli("state", "--health", "--connect", endpoint, "--json"), env=ENV,
+                            capture_output=True, text=True, timeout=60)
     assert health.returncode == 0 and json.loads(health.stdout)["accepted"] == 1
+    line = subprocess.run(_cli("state", "--health", "--connect", endpoint), env=ENV, capture_output=True,
+                          text=True, timeout=60)
+    assert line.returncode == 0 and line.stdout.startswith("adaptnavd: health: ") and len(line.stdout.splitlines()) == 1
 
 
 def test_state_without_a_daemon_fails_with_one_line() -> None:
