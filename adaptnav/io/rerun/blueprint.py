@@ -140,14 +140,14 @@ def _vehicle_tab(vehicle: str, axes: Sequence[str], params: Sequence[str], error
                                    name="mode and sensors in use", time_ranges=[_WHOLE_RUN], time_view=time)
     events = rrb.TextLogView(origin=ent.events_path(vehicle), name="events", columns=_EVENT_COLUMNS)
     columns = len(ent.QUANTITIES) * (2 if errors else 1)
-    return rrb.Vertical(
-        rrb.Grid(*signals, grid_columns=columns),
-        rrb.Horizontal(*innovations, variance),
-        rrb.Horizontal(*parameters),
-        rrb.Horizontal(states, events, column_shares=[2, 3]),
-        row_shares=[5 * max(1, len(axes) // 2), 2.5, 2.5, 1.8],
-        name=vehicle,
-    )
+    rows = [rrb.Grid(*signals, grid_columns=columns), rrb.Horizontal(*innovations, variance)]
+    shares = [5 * max(1, len(axes) // 2), 2.5]
+    if parameters:
+        rows.append(rrb.Horizontal(*parameters))
+        shares.append(2.5)
+    rows.append(rrb.Horizontal(states, events, column_shares=[2, 3]))
+    shares.append(1.8)
+    return rrb.Vertical(*rows, row_shares=shares, name=vehicle)
 
 
 def _fleet_tab(vehicles: Sequence[str], span_s: float | None = None) -> rrb.Container:
@@ -165,7 +165,8 @@ def build_blueprint(vehicles: Sequence[str], axes: Sequence[str] | Mapping[str, 
                     errors: Collection[str] = (), span_s: float | None = None,
                     truth_ranges: Mapping[str, Mapping[str, tuple[float, float]]] | None = None) -> rrb.Blueprint:
     """The dashboards for ``vehicles``; ``axes`` names the axes of all of them or of each one,
-    ``params`` the parameter kinds to plot per vehicle (default :data:`DEFAULT_PARAMS`), ``errors``
+    ``params`` the parameter kinds to plot per vehicle (default :data:`DEFAULT_PARAMS`; none: no row of
+    parameter plots, as for a vehicle that has reported none yet), ``errors``
     the vehicles with a truth, whose errors against it are plotted too. ``span_s``, the length of a
     run known in advance (a simulation's), ends every time axis at :func:`axis_end`; without it the
     axes span whatever data there is. ``truth_ranges`` (vehicle -> axis -> the truth's position range)
@@ -177,8 +178,8 @@ def build_blueprint(vehicles: Sequence[str], axes: Sequence[str] | Mapping[str, 
     if not all(per_vehicle.values()):
         raise ValueError("a dashboard needs at least one axis per vehicle")
     params = params or {}
-    tabs = [_vehicle_tab(v, a, params.get(v) or DEFAULT_PARAMS, v in errors, span_s, (truth_ranges or {}).get(v))
-            for v, a in per_vehicle.items()]
+    tabs = [_vehicle_tab(v, a, params.get(v, DEFAULT_PARAMS), v in errors, span_s,
+                         (truth_ranges or {}).get(v)) for v, a in per_vehicle.items()]
     fleet = _fleet_tab(list(per_vehicle), span_s)
     ordered = [fleet, *tabs] if len(tabs) > 1 else [*tabs, fleet]
     # following: the time cursor stays at the newest data, live or in a saved recording

@@ -250,13 +250,6 @@ class RerunLogger:
 
     def log_params(self, report: ParamReport) -> None:
         """Every reported spectral parameter as log10 of value -+ 2 SE (three series, like a band)."""
-        view = self._vehicles.get(report.vehicle)
-        if view is not None:
-            names = {name for params in (report.motion, *report.sensors.values()) for name in params}
-            new = sorted(names - set(view.params))
-            if new:
-                view.params += new
-                self._send_blueprint()
         self._add(("params", report.vehicle), report.t, report)
 
     def log_event(self, event: Event) -> None:
@@ -480,6 +473,9 @@ class RerunLogger:
             bands = log10_band(value, se)
             if path not in self._styled and not np.isfinite(bands[:, 1]).any():
                 continue  # never positive (a B2 of 0): no line to draw, so no legend entry either
+            if view is not None and name not in view.params:  # the first line of its kind: a plot for it
+                view.params = sorted([*view.params, name], key=_kind_order)
+                self._send_blueprint()
             label = owner if axis is None else f"{owner} {axis}"
             unit = param_unit(name, self._kinds.get((vehicle, owner)))
             named = f"{label} [{unit}]" if unit else label
@@ -543,7 +539,7 @@ class RerunLogger:
         view = self._vehicles.get(vehicle)
         if view is None or len(view.axes) != n_axes:
             axes = ent.axis_names(n_axes, self._axis_hint.get(vehicle))
-            view = self._vehicles[vehicle] = _VehicleView(axes, params=list(DEFAULT_PARAMS))
+            view = self._vehicles[vehicle] = _VehicleView(axes)
             self._send_blueprint()
         return view
 
@@ -582,6 +578,11 @@ class RerunLogger:
             self._styled.add(path)
             colors = np.array(colours, dtype=np.uint32)
             self.recording.log(path, rr.StateConfiguration(values=values, labels=values, colors=colors), static=True)
+
+
+def _kind_order(name: str) -> tuple[int, str]:
+    """Parameter kinds in the order of :data:`DEFAULT_PARAMS`, any other after them by name."""
+    return (DEFAULT_PARAMS.index(name), "") if name in DEFAULT_PARAMS else (len(DEFAULT_PARAMS), name)
 
 
 def _per_axis(value: float | tuple[float, ...], se: float | tuple[float, ...],
