@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 
 import msgspec
 
-from adaptnav.apps.client_options import add_client_arguments, client_settings
+from adaptnav.apps.client_options import add_client_arguments, cannot_connect, client_settings
 
 if TYPE_CHECKING:
     import zenoh
@@ -139,6 +139,7 @@ def run_record(args: argparse.Namespace) -> int:
     import zenoh
 
     from adaptnav.apps.logs import setup_logging
+    from adaptnav.io.zenoh.config import zenoh_reason
 
     setup_logging()
     try:
@@ -149,7 +150,7 @@ def run_record(args: argparse.Namespace) -> int:
         for key in keys:
             zenoh.KeyExpr(key)
     except (ValueError, zenoh.ZError) as exc:
-        print(f"adaptnav record: {str(exc).splitlines()[0]}", file=sys.stderr)
+        print(f"adaptnav record: {zenoh_reason(exc) if isinstance(exc, zenoh.ZError) else exc}", file=sys.stderr)
         return 2
     stop = threading.Event()
 
@@ -165,7 +166,7 @@ def run_record(args: argparse.Namespace) -> int:
         print(f"adaptnav record: cannot write {args.output}: {exc.strerror or exc}", file=sys.stderr)
         return 1
     except zenoh.ZError as exc:
-        print(f"adaptnav record: cannot connect to {args.connect}: {str(exc).splitlines()[0]}", file=sys.stderr)
+        print(cannot_connect("record", args.connect, exc), file=sys.stderr)
         return 1
     print(f"adaptnav record: recording {', '.join(keys)} from {args.connect} to {args.output}",
           file=sys.stderr, flush=True)
