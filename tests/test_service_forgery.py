@@ -100,7 +100,7 @@ class Raw:
 
 def _state(served: Served, user: str, capsys: pytest.CaptureFixture[str]) -> tuple[int, list[dict], str]:
     """``adaptnav state aircraft``: its exit code, the replies it printed, its stderr."""
-    code = main(["state", "aircraft", *served.cli(user), "--timeout", "1"])
+    code = main(["state", "aircraft", *served.cli(user), "--timeout", "1", "--json"])
     out, err = capsys.readouterr()
     return code, [json.loads(line) for line in out.splitlines() if line.strip()], err
 

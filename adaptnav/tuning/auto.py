@@ -37,6 +37,7 @@ from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.models.state import MOTION, ParamState
 from adaptnav.settings.tuning import TuningSettings
 from adaptnav.tuning.channels import ChannelSet
+from adaptnav.tuning.choice import choose_level
 from adaptnav.tuning.estimates import Estimates, Key, Learned, pooled
 from adaptnav.tuning.fitting import (
     Prior,
@@ -47,7 +48,7 @@ from adaptnav.tuning.fitting import (
     observed_band,
     pooled_data,
     select_structure,
-    slow_upper_limits,
+    slow_profiles,
 )
 from adaptnav.tuning.grid import CellGrid, Plan
 from adaptnav.tuning.jump import JumpWatch
@@ -349,13 +350,14 @@ class AutoTuner:
                 self._changed(cs, *alarm)
         estimates: Estimates = {}
         method = "first guess"
-        if self._cells >= self._next_fit:
+        if self._cells >= self._next_fit and self._fit(estimates):
             method = "spectral fit"
-            self._fit(estimates)
             st = self.settings
             self._next_fit = int(min(self._cells * st.fit_growth, self._cells + st.max_fit_interval))
             self._early = len(st.early_cells)
         else:
+            # (also when no channel set has a complete segment yet: a fit without data does not
+            # consume the schedule, the first guess serves until one has)
             self._guess(estimates)
             early = self.settings.early_cells
             while self._early < len(early) and self._cells >= early[self._early]:
@@ -441,11 +443,14 @@ class AutoTuner:
     def _live_sets(self) -> list[ChannelSet]:
         return [cs for cs in self.sets.values() if cs.cells > 0]
 
-    def _fit(self, estimates: Estimates) -> None:
+    def _fit(self, estimates: Estimates) -> bool:
         """The spectral fit (see :meth:`_fit_axis`). While the axes have the same parameters, their
         statistics are pooled and fitted once; whenever the slow components are chosen again, each axis
-        is also fitted alone, and axes whose estimates disagree are fitted apart from then on."""
+        is also fitted alone, and axes whose estimates disagree are fitted apart from then on. Returns
+        whether some axis had spectra to fit."""
         sets = self._live_sets()
+        if not any(axis_data(sets, 0)):
+            return False
         select = self._cells >= SELECT_GROWTH * self._selected_at
         pooled = self.axes > 1 and self.settings.pool_axes and not self._apart and self._axes_equal()
         if pooled:
@@ -455,6 +460,7 @@ class AutoTuner:
                 self._fit_one(axis_data(sets, a), a, select, estimates)
         if select:
             self._selected_at = self._cells
+        return True
 
     def _axes_equal(self) -> bool:
         p = self.params
@@ -516,12 +522,12 @@ class AutoTuner:
         return fit
 
     def _fit_axis(self, data: list, a: int, select: bool) -> tuple[FitResult, bool]:
-        """One axis; returns the fit and whether its motion is learned. The motion's level stays at the
-        value in use unless the cross-spectra of independent channels demand a change
+        """One axis; returns the fit and whether its motion is learned. Whenever the data behind the
+        statistics have doubled, the slow components are chosen again (stepwise,
+        :func:`~adaptnav.tuning.fitting.select_structure`), jointly with the motion. The motion's level
+        then stays at the value in use unless the cross-spectra of independent channels demand a change
         (:func:`~adaptnav.tuning.fitting.motion_supported`): one channel cannot tell its slow error from
-        the signal (§12.2), so a slow component is first sought in the channels, the motion held.
-        Whenever the data behind the statistics have doubled, the slow components are chosen again
-        (stepwise, :func:`~adaptnav.tuning.fitting.select_structure`)."""
+        the signal (§12.2)."""
         warm = self._start_point(a)
         prior = partial(self._prior, a=a)
         params = self.params
@@ -536,11 +542,13 @@ class AutoTuner:
             return (held, 1e-3) if k == key else prior(k)
 
         held_fit = None
+        chosen = None
         if select:
-            start = {**warm, key: held}
-            held_fit, slow = select_structure(data, self.structure[a], self._configured_slow(a), pinned, start)
+            # the slow components are chosen with the motion free: tested jointly, a channel's slow error
+            # (in its auto-spectrum alone) and the motion (in the cross-spectra too) are told apart
+            chosen, slow = select_structure(data, self.structure[a], self._configured_slow(a), prior, warm)
             self.structure[a] = sorted(slow)
-        free = fit_structure(data, self.structure[a], prior, _theta(held_fit) if held_fit is not None else warm)
+        free = chosen if chosen is not None else fit_structure(data, self.structure[a], prior, warm)
         st = self.settings
         change = abs(float(free.theta[free.layout.index(*key)]) - held)
         if change <= max(st.z_retune * free.se(*key), math.log1p(st.min_change)):
@@ -553,20 +561,28 @@ class AutoTuner:
 
     def _undetected(self, data: list, fit: FitResult, a: int) -> dict[Key, Learned]:
         """Slow components of velocity meters and accelerometers that the data neither show nor exclude
-        enter at their posterior mean, half their upper limit
-        (:func:`~adaptnav.tuning.fitting.slow_upper_limits`), marked not learned: such an error is
-        integrated by the filter, and an unmodelled one makes the position drift without bound between
-        the corrections (a position meter's unmodelled slow error costs a bounded amount)."""
+        (:func:`~adaptnav.tuning.fitting.slow_profiles`) enter at the level of least expected position
+        error over their posterior (:func:`~adaptnav.tuning.choice.choose_level`), or not at all when
+        leaving them out costs no more, marked not learned: the data did not ask for them, the expected
+        loss did."""
         integrating = {c.name for d in data for c in d.channels if c.kind != "position"}
         out: dict[Key, Learned] = {}
+        params = self.params
+        if params is None:
+            return out
         try:
-            limits = slow_upper_limits(data, fit, self.structure[a], partial(self._prior, a=a), integrating)
+            limits = slow_profiles(data, fit, self.structure[a], partial(self._prior, a=a), integrating)
         except (np.linalg.LinAlgError, ValueError, FloatingPointError, OverflowError, ZeroDivisionError):
             return out
-        for name, (upper, gamma) in limits.items():
-            qb = 0.5 * upper
+        sensors = {name: per_axis[a] for name, per_axis in params.sensors.items()}
+        for name, (upper, gamma, profile) in limits.items():
+            if name not in sensors:
+                continue
+            qb = choose_level(params.motion[a], sensors, name, gamma, upper, profile)
+            if not qb > 0.0:
+                continue
             for key, value in (("q_b", qb), ("gamma", gamma), ("B2", qb / (2.0 * gamma))):
-                out[(name, key)] = Learned(value, UNDETECTED_SE, False, fit.ordinates, "upper limit / 2",
+                out[(name, key)] = Learned(value, UNDETECTED_SE, False, fit.ordinates, "least expected loss",
                                            prudent=True)
         return out
 

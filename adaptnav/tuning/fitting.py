@@ -191,16 +191,14 @@ UPPER_RISE = 1.35
 """NLL rise of a one-sided 95 % upper limit (chi^2(1) 90 % point / 2)."""
 
 
-def slow_upper_limits(data: Sequence[SetData], fit: FitResult, slow: Iterable[str],
-                      priors: Callable[[Key], Prior], among: Iterable[str] | None = None
-                      ) -> dict[str, tuple[float, float]]:
+def slow_profiles(data: Sequence[SetData], fit: FitResult, slow: Iterable[str],
+                  priors: Callable[[Key], Prior], among: Iterable[str] | None = None
+                  ) -> dict[str, tuple[float, float, Callable[[float], float]]]:
     """For every channel that could have a slow component but has none in the model: the one-sided 95 %
     upper limit of its level q_b, with its knee at the bottom of the observed band (the other
-    parameters at the fit's mode). Returns sensor -> (upper limit, gamma).
-
-    The filter is linear, so its expected error under the parameters' uncertainty is its error under
-    the expected spectra: an undetected component enters the model at its posterior mean, about half
-    the upper limit for a flat prior on its level, rather than at zero."""
+    parameters at the fit's mode), and its profile: the data NLL at a log-level against no component.
+    Returns sensor -> (upper limit, gamma, profile); what to do with them is
+    :func:`adaptnav.tuning.choice.choose_level`'s decision."""
     lo = observed_band(data)[0]
     out: dict[str, tuple[float, float]] = {}
     base = set(slow)
@@ -243,7 +241,11 @@ def slow_upper_limits(data: Sequence[SetData], fit: FitResult, slow: Iterable[st
                 b = m
             else:
                 a = m
-        out[c] = (math.exp(0.5 * (a + b)), lo * UNSEEN_KNEE)
+
+        def profile(level: float, rise: Callable[[float], float] = rise, base: float = base_nll) -> float:
+            return rise(level) - base
+
+        out[c] = (math.exp(0.5 * (a + b)), lo * UNSEEN_KNEE, profile)
     return out
 
 
@@ -252,40 +254,16 @@ SUPPORT_GAIN = 5.4
 even when every channel may have a slow error of its own."""
 
 
-COHERENCE = 0.3
-"""Squared coherence two channels must reach somewhere (a level's mean over its bins) before the
-cross-spectra can speak for the motion."""
-
-
-def coherent(data: Sequence[SetData]) -> bool | None:
-    """Whether some pair of channels of a set is coherent at some level (mean squared coherence of the
-    periodograms above :data:`COHERENCE`): None when no set has two channels (one channel: the motion
-    can only be told from the channel's own spectral shape, §12.2 case 1)."""
-    found = None
-    for d in data:
-        C = len(d.channels)
-        if C < 2:
-            continue
-        found = False
-        for lv in d.levels:
-            auto = np.real(np.einsum("fcc->fc", lv.I))
-            for c in range(C):
-                for e in range(c + 1, C):
-                    coh = np.abs(lv.I[:, c, e]) ** 2 / np.maximum(auto[:, c] * auto[:, e], 1e-300)
-                    if float(coh.mean()) > COHERENCE:
-                        return True
-    return found
-
-
 def motion_supported(data: Sequence[SetData], priors: Callable[[Key], Prior], start: Mapping[Key, float],
                      q_used: float) -> bool:
     """Whether the data need the motion's driving intensity to move from ``q_used``: the book's point
     that one channel cannot tell its slow error from the signal (§12.2). The test compares, with the
     slow components of every channel that could have one free in both, the fit with q held at
     ``q_used`` against the fit with q free; only the cross-spectra of independent channels can then
-    move q, and not before two channels are coherent somewhere (:func:`coherent`)."""
-    if coherent(data) is False:
-        return False
+    move q. (No coherence gate before it: the mean squared coherence of a Welch estimate of n segments
+    is about 1/n by chance alone, so a fixed threshold passes on noise at the coarse levels, and a
+    threshold with its correct null blocks what this likelihood ratio shows, tuning_g_50hz's motion
+    within 240 s; the likelihood ratio is the test.)"""
     slow = slow_capable(data)
     key = (MOTION, "q")
     held = math.log(q_used)
