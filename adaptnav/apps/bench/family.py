@@ -47,6 +47,7 @@ from adaptnav.apps.bench.peers.ideal import ScheduledReference, known_schedules
 from adaptnav.apps.bench.tuning_axes import JOINED
 from adaptnav.config import ADAPTIVE_ROLES, EngineConfig, VehicleConfig, with_adaptive_roles
 from adaptnav.engine import Engine
+from adaptnav.evaluation.scoring import Score, ScoreAccumulator, pieces, verdict
 from adaptnav.models.params import DEFAULT_SIGMA2, SensorParams
 from adaptnav.sim import Simulation, simulate
 from adaptnav.sim.timeline import NS
@@ -54,8 +55,6 @@ from adaptnav.types import Command, Estimate, Output, ParamReport, SensorSample
 
 EXCLUDED_SHARE = 0.1
 """The first share of each run is left out of every figure (the start from no knowledge)."""
-NEES_BAND = (0.85, 1.2)
-COVERAGE_BAND = (0.93, 0.97)
 ONLINE_PEERS = ("sage_husa", "vbakf", "sage_husa_ts", "vbakf_ts")
 
 Input = tuple[float, bool, str, str | None, SensorSample | Command]
@@ -154,9 +153,21 @@ class StreamScore:
     """One contender on one stream."""
 
     efficiency: float
-    nees: float
-    coverage: float
+    calibration: Score | None
     seconds: float
+
+    @property
+    def nees(self) -> float:
+        return self.calibration.nees if self.calibration is not None else math.inf
+
+    @property
+    def coverage(self) -> float:
+        return self.calibration.coverage if self.calibration is not None else 0.0
+
+    @property
+    def calibrated(self) -> bool:
+        """Not OFF: NEES and coverage inside their bands or within 2 SE of them."""
+        return self.calibration is not None and verdict(self.calibration) != "OFF"
 
 
 def _errors(estimates: Sequence[Estimate], t_ns: np.ndarray, truth: np.ndarray, axis: int | None
@@ -193,17 +204,18 @@ def _run(feeder: object, inputs: Sequence[Input],
     return out
 
 
-def _figures(t: np.ndarray, err: np.ndarray, var: np.ndarray, start: float) -> tuple[float, float, float]:
-    """(MSE, NEES, coverage) after ``start``."""
+def _figures(t: np.ndarray, err: np.ndarray, var: np.ndarray, start: float) -> tuple[float, Score | None]:
+    """(MSE, calibration score with its SEs from the effectively independent samples) after ``start``."""
     keep = t >= start
-    e2 = (err * err)[keep]
-    v = var[keep]
-    if e2.size == 0:
-        return math.inf, math.nan, math.nan
-    if not (np.isfinite(e2).all() and np.isfinite(v).all() and (v > 0.0).all()):
-        return math.inf, math.inf, 0.0
-    z = e2 / v
-    return float(e2.mean()), float(z.mean()), float((z < 4.0).mean())
+    e, v = err[keep], var[keep]
+    if e.size == 0:
+        return math.inf, None
+    if not (np.isfinite(e).all() and np.isfinite(v).all() and (v > 0.0).all()):
+        return math.inf, None
+    acc = ScoreAccumulator()
+    for piece in pieces(np.ones(t[keep].size, dtype=bool)):
+        acc.add(t[keep][piece], e[piece], v[piece])
+    return float(np.mean(e * e)), acc.score()
 
 
 @dataclass
@@ -265,9 +277,9 @@ def run_stream(stream: Stream, builds: dict[str, Build]) -> StreamResult:
                              for v in stream.axis_names()}), p.per_axis)
     parts = [_errors(ideal.get(v, []), p.truth_t_ns, p.truth, a) for a, v in enumerate(stream.axis_names())]
     t = parts[0][0]
-    mse_ideal, nees, cover = _figures(t, np.concatenate([x[1] for x in parts], axis=1),
+    mse_ideal, calibration = _figures(t, np.concatenate([x[1] for x in parts], axis=1),
                                       np.concatenate([x[2] for x in parts], axis=1), start)
-    scores = {"ideal": StreamScore(1.0, nees, cover, time.perf_counter() - began)}
+    scores = {"ideal": StreamScore(1.0, calibration, time.perf_counter() - began)}
     result = StreamResult(stream, scores, p.sim.n_samples)
     for name, build in builds.items():
         began = time.perf_counter()
@@ -275,11 +287,11 @@ def run_stream(stream: Stream, builds: dict[str, Build]) -> StreamResult:
         estimates = _run(build(p), p.joined, reports if name == "default" else None).get(JOINED, [])
         seconds = time.perf_counter() - began
         if not estimates:
-            scores[name] = StreamScore(0.0, math.nan, math.nan, seconds)
+            scores[name] = StreamScore(0.0, None, seconds)
             continue
-        mse, nees, cover = _figures(*_errors(estimates, p.truth_t_ns, p.truth, None), start)
+        mse, calibration = _figures(*_errors(estimates, p.truth_t_ns, p.truth, None), start)
         eff = mse_ideal / mse if mse > 0.0 and math.isfinite(mse) else 0.0
-        scores[name] = StreamScore(eff, nees, cover, seconds)
+        scores[name] = StreamScore(eff, calibration, seconds)
         if name == "default":
             result.params = _parameter_checks(p, reports)
     return result
@@ -309,7 +321,7 @@ def summary(results: Sequence[StreamResult], names: Sequence[str]) -> str:
     for name in ["ideal", *names]:
         effs = [r.scores[name].efficiency for r in results if name in r.scores]
         nees = [r.scores[name].nees for r in results if name in r.scores]
-        ok = [_calibrated(r.scores[name]) for r in results if name in r.scores]
+        ok = [r.scores[name].calibrated for r in results if name in r.scores]
         secs = sum(r.scores[name].seconds for r in results if name in r.scores)
         lines.append(f"{name:14s} {_q(effs, 0.5):7.3f} {_q(effs, 0.1):7.3f} {min(effs):7.3f} "
                      f"{_q(nees, 0.5):9.3f} {np.mean(ok):9.2f} {1e6 * secs / max(samples, 1):10.1f}")
@@ -340,10 +352,6 @@ def summary(results: Sequence[StreamResult], names: Sequence[str]) -> str:
     return "\n".join(lines)
 
 
-def _calibrated(s: StreamScore) -> bool:
-    return NEES_BAND[0] <= s.nees <= NEES_BAND[1] and COVERAGE_BAND[0] <= s.coverage <= COVERAGE_BAND[1]
-
-
 def stream_row(r: StreamResult, names: Sequence[str]) -> str:
     cells = " ".join(f"{r.scores[n].efficiency:6.3f}" for n in names)
     d = r.scores["default"]
@@ -357,7 +365,8 @@ METHOD = (
     "each 10^[-2,2] off the defaults per axis, steps, ramps, dropouts and faults in stated shares).\n"
     "Every contender sees the same samples from no knowledge; eff = MSE(ideal) / MSE, position over all\n"
     "axes, the first 10 % of each run excluded; NEES and 2-sigma coverage of the contender's own\n"
-    "variance (calib ok: NEES in [0.85, 1.2] and coverage in [0.93, 0.97]). Training seeds are\n"
+    "variance (calib ok: NEES in [0.85, 1.2] and coverage in [0.93, 0.97], or within 2 SE of them, the SE\n"
+    "from the effectively independent samples of the stream). Training seeds are\n"
     f">= {TRAINING_SEEDS}; held-out seeds (the figures quoted) are below it."
 )
 

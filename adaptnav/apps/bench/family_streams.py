@@ -18,8 +18,10 @@ defaults are the truth no more often than chance:
   one-axis vehicle and the samples of equal sensor and time are joined, as ``bench tuning`` does).
 * **events**, each in the stated share of streams: a step of one sensor's sigma2 by 10^[-1.5, 1.5]
   (0.15), a geometric ramp of it over a third of the run (0.10), an announced dropout of a sensor for
-  5-20 % of the run (0.10), an unannounced one (0.10), and a fault of one position meter (0.25: a bias
-  step of 3-10 per-sample sigmas, a ramp, a stuck value, a noise burst x30 or spikes, equally likely).
+  5-20 % of the run (0.10), an unannounced one (0.10), each of a position or velocity meter (an
+  accelerometer's unannounced window restarts its integrator, which no filter can know), and a fault
+  of one position meter (0.25: a bias step of 3-10 per-sample sigmas, a ramp, a stuck value, a noise
+  burst x30 or spikes, equally likely).
 * **length**: 1-3 h, then cut so that the stream holds at most ``max_samples`` sensor samples (the
   family's rates reach 50 Hz; a 3 h stream of five 50 Hz sensors would be 2.7 million samples), never
   below 30 min; the fastest sensors' rates are lowered when even 30 min would exceed it.
@@ -188,7 +190,8 @@ def draw_stream(seed: int, max_samples: int = MAX_SAMPLES) -> Stream:
     events = [e for e, share in EVENT_SHARES.items() if rng.random() < share]
     continuous = [s for s in sensors if s.kind != "fixes"]
     for event in events:
-        s = continuous[int(rng.integers(len(continuous)))]
+        pool = [c for c in continuous if c.kind != "acceleration"] if event.startswith("dropout") else continuous
+        s = pool[int(rng.integers(len(pool)))]
         t0 = float(rng.uniform(0.3, 0.7) * duration)
         if event == "sigma_step" and not s.changes:
             s.changes.append({"param": "sigma2", "t0": t0, "to": 10.0 ** rng.uniform(-1.5, 1.5)})
