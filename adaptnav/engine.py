@@ -101,10 +101,10 @@ class Engine:
             return None
         if n != v.n_axes:
             return Code.AXIS_COUNT, f"{n} axes, vehicle has {v.n_axes}"
-        track = v.presence.tracks.get(sensor)
+        track = v.track(sensor)
         if track is None:
-            if len(v.presence.tracks) >= limits.max_sensors:
-                return Code.SENSOR_LIMIT, f"already {len(v.presence.tracks)} sensors, the limit"
+            if v.sensor_count >= limits.max_sensors:
+                return Code.SENSOR_LIMIT, f"already {v.sensor_count} sensors, the limit"
         elif track.last_t is not None and not sample.t - track.last_t >= TIME_RESOLUTION:
             return Code.NOT_INCREASING, (f"t={sample.t!r} not after the sensor's previous sample "
                                          f"t={track.last_t!r} (by {TIME_RESOLUTION:g} s at least)")
@@ -130,10 +130,7 @@ class Engine:
         v = self.vehicles[name] = Vehicle(name, self.config, n_axes)
         for key in [k for k in self._pending if k[0] == name]:
             on, alive = self._pending.pop(key)
-            if on is not None:
-                v.presence.announced[key[1]] = on
-            if alive is not None:
-                v.presence.announced_alive[key[1]] = alive
+            v.announce(key[1], on, alive)
         return v
 
     def reject(self, vehicle: str, sensor: str | None, t: float | None, code: Code, reason: str) -> list[Output]:
@@ -177,48 +174,40 @@ class Engine:
         if not command.sensor:
             return self.reject(vehicle, None, t, Code.NO_SENSOR, f"{command.type} names no sensor")
         on = command.type == CommandType.SENSOR_ON
-        track = v.presence.tracks.get(command.sensor) if v is not None else None
-        if track is None:  # announced before its first sample: it joins in the commanded state
+        if v is None or v.track(command.sensor) is None:
+            # announced before its first sample: it joins in the commanded state
             if v is not None:
-                v.presence.announced[command.sensor] = on
+                v.announce(command.sensor, on=on)
             else:
                 self._announce(vehicle, command.sensor, on=on)
             return [Event(vehicle, t, EventType.STRUCTURE, command.sensor,
                           f"{command.type} announced before its first sample", Code.ANNOUNCED)]
-        if track.commanded_on == on:
+        if not v.switch(command.sensor, on):
             return []
-        track.commanded_on = on
-        v.structure_changed()
         return [Event(vehicle, t, EventType.STRUCTURE, command.sensor,
-                      f"{command.type} by command; filter uses " + (", ".join(v.presence.in_use) or "nothing"),
-                      Code.COMMAND)]
+                      f"{command.type} by command; filter uses {v.uses()}", Code.COMMAND)]
 
     def sensor_alive(self, vehicle: str, sensor: str, alive: bool, t: float | None = None) -> list[Output]:
         """A sensor's liveliness token appeared or disappeared."""
         v = self.vehicles.get(vehicle)
         stamp = t if t is not None else self._last_time(vehicle)
         kind = EventType.SENSOR_JOINED if alive else EventType.SENSOR_LEFT
-        track = v.presence.tracks.get(sensor) if v is not None else None
-        if track is None:  # seen before its first sample: remembered for when it joins
+        if v is None or v.track(sensor) is None:  # seen before its first sample: remembered for when it joins
             if v is not None:
-                if v.presence.announced_alive.get(sensor) == alive:
+                if not v.announce(sensor, alive=alive):
                     return []
-                v.presence.announced_alive[sensor] = alive
             elif not self._announce(vehicle, sensor, alive=alive):
                 return []
             return [Event(vehicle, stamp, kind, sensor, "liveliness, before its first sample", Code.LIVELINESS)]
-        if track.alive == alive:
+        if not v.set_alive(sensor, alive):
             return []
-        track.alive = alive
-        v.structure_changed()
-        uses = ", ".join(v.presence.in_use) or "nothing"
-        return [Event(vehicle, stamp, kind, sensor, f"liveliness; filter uses {uses}", Code.LIVELINESS)]
+        return [Event(vehicle, stamp, kind, sensor, f"liveliness; filter uses {v.uses()}", Code.LIVELINESS)]
 
     def remove_sensor(self, vehicle: str, sensor: str, t: float | None = None) -> list[Output]:
         """Remove a sensor's blocks from a vehicle's model, bumplessly (structure change, ch. 12.5)."""
         v = self.vehicles.get(vehicle)
         stamp = t if t is not None else self._last_time(vehicle)
-        if v is None or sensor not in v.presence.tracks:
+        if v is None or v.track(sensor) is None:
             return self.reject(vehicle, sensor, stamp, Code.UNKNOWN_SENSOR, f"cannot remove unknown sensor {sensor!r}")
         return v.remove(sensor, stamp)
 

@@ -31,10 +31,6 @@ from adaptnav.tuning import TUNERS, Observation, ParamProposal, Tuner
 from adaptnav.types import Code, Estimate, Event, EventType, Mode, Output, ParamReport, SensorSample
 
 
-def _uses(presence: Presence) -> str:
-    return ", ".join(presence.in_use) or "nothing"
-
-
 class Vehicle:
     """One vehicle's estimator: its sensors, parameters, filters and the roles that decide."""
 
@@ -55,12 +51,9 @@ class Vehicle:
         self._next_params_t: float | None = None
         self._proposal: ParamProposal | None = None
         """A proposal made while samples were finalised by a change of the model, applied next."""
-        self._observing = any(getattr(role, "observes", True) for role in (self.tuner, self.indicator))
+        # (a tuner that does not subclass its seam has the seam's default)
+        self._observing = getattr(self.tuner, "observes", Tuner.observes) or self.indicator.observes
         """Whether a role looks at final samples (else they are not handed out at all)."""
-        self._passthrough = getattr(self.indicator, "passthrough", False)
-        """Whether the accuracy indicator publishes the filters' own variances as they are."""
-        self._has_override = hasattr(self.policy, "mode_override")
-        """Whether the structure policy may override the mode."""
         self._mode_key: tuple[str, ...] | None = None
         self._mode = Mode.MEMORY
         self._isolating: tuple[str, float] | None = None
@@ -83,6 +76,42 @@ class Vehicle:
         """Call after a sensor joins, is switched, or its liveliness changes."""
         self.presence.update()
 
+    def track(self, sensor: str) -> SensorTrack | None:
+        """The presence and timing of ``sensor``, if it has joined."""
+        return self.presence.tracks.get(sensor)
+
+    @property
+    def sensor_count(self) -> int:
+        """How many sensors have joined."""
+        return len(self.presence.tracks)
+
+    def uses(self) -> str:
+        """The sensors in use, as event text."""
+        return ", ".join(self.presence.in_use) or "nothing"
+
+    def announce(self, sensor: str, on: bool | None = None, alive: bool | None = None) -> bool:
+        """A command or liveliness change of a sensor that has not joined yet, kept for when it joins;
+        False if it changes nothing."""
+        return self.presence.announce(sensor, on, alive)
+
+    def switch(self, sensor: str, on: bool) -> bool:
+        """``sensor_on`` / ``sensor_off`` of a sensor that has joined; False if it changes nothing."""
+        track = self.presence.tracks[sensor]
+        if track.commanded_on == on:
+            return False
+        track.commanded_on = on
+        self.structure_changed()
+        return True
+
+    def set_alive(self, sensor: str, alive: bool) -> bool:
+        """The liveliness of a sensor that has joined; False if it changes nothing."""
+        track = self.presence.tracks[sensor]
+        if track.alive == alive:
+            return False
+        track.alive = alive
+        self.structure_changed()
+        return True
+
     def join(self, sensor: str, kind: str, t: float) -> list[Output]:
         """A sensor seen for the first time: add its error blocks to the model (its configured kind
         wins over the sample's)."""
@@ -95,7 +124,7 @@ class Vehicle:
             outputs.append(Event(self.name, t, EventType.SENSOR_JOINED, sensor,
                                  f"{params.kind} sensor, sigma2={params.sigma2:g}", Code.FIRST_SAMPLE))
         outputs += self._rebuild()
-        outputs.append(Event(self.name, t, EventType.STRUCTURE, sensor, f"filter uses {_uses(self.presence)}",
+        outputs.append(Event(self.name, t, EventType.STRUCTURE, sensor, f"filter uses {self.uses()}",
                              Code.FIRST_SAMPLE))
         return outputs
 
@@ -106,7 +135,7 @@ class Vehicle:
         self.params = self.params.without_sensor(sensor)
         outputs = self._rebuild()
         outputs.append(Event(self.name, t, EventType.STRUCTURE, sensor,
-                             f"removed from the model; filter uses {_uses(self.presence)}", Code.REMOVED))
+                             f"removed from the model; filter uses {self.uses()}", Code.REMOVED))
         return outputs
 
     def set_params(self, motion: MotionParams | tuple[MotionParams, ...] | None = None,
@@ -170,10 +199,9 @@ class Vehicle:
         in_use = self.presence.in_use
         if in_use and self.bank is not None and self.bank.position_diffuse():
             return Mode.INITIALIZING
-        if self._has_override:
-            override = self.policy.mode_override  # type: ignore[attr-defined]
-            if override is not None:
-                return override
+        override = self.policy.mode_override
+        if override is not None:
+            return override
         if in_use is not self._mode_key:  # (a new tuple whenever the sensors in use change)
             self._mode_key, self._mode = in_use, steady_mode(self.presence.kinds_in_use())
         return self._mode
@@ -429,7 +457,7 @@ class Vehicle:
         pos, vel, var_pos, var_vel = self.bank.estimate()
         mode = self.mode()
         extras = None
-        if not self._passthrough:
+        if not self.indicator.passthrough:
             indication = self.indicator.indicate(self.bank, self.params, mode, Indication(var_pos, var_vel))
             var_pos, var_vel, extras = indication
         if fields:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from adaptnav.accuracy.seam import Indication
+from adaptnav.accuracy.seam import AccuracyIndicator, Indication
 from adaptnav.filters.bank import FilterBank
 from adaptnav.models.state import ParamState
 from adaptnav.tuning.seam import Observation
@@ -14,7 +14,7 @@ if TYPE_CHECKING:
     from adaptnav.config import EngineConfig
 
 
-class CovarianceIndicator:
+class CovarianceIndicator(AccuracyIndicator):
     """Publishes P[s, s] and h_v P h_v' of each axis (the diffuse placeholder while initializing)."""
 
     observes = False

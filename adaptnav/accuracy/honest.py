@@ -45,7 +45,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from adaptnav.accuracy.factors import PARTS, AxisFactors, Plan, group_factors, make_plan
-from adaptnav.accuracy.seam import Indication
+from adaptnav.accuracy.seam import AccuracyIndicator, Indication
 from adaptnav.accuracy.selfcheck import SelfCheck
 from adaptnav.accuracy.systematic import B2Value, SystematicSources
 from adaptnav.accuracy.tolerance import ToleranceMonitor
@@ -71,7 +71,7 @@ def _clean(values: list[float]) -> list[float]:
     return [v if math.isfinite(v) else 0.0 for v in values]
 
 
-class HonestIndicator:
+class HonestIndicator(AccuracyIndicator):
     """Predicted variance with the parameters' uncertainty, error budget, tolerance forecast and
     self-check (see the module docstring)."""
 

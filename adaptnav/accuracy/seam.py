@@ -46,7 +46,16 @@ class Indication(NamedTuple):
 
 
 class AccuracyIndicator(Protocol):
-    """Turns the filters' covariance (and the parameters' standard errors) into the published variance."""
+    """Turns the filters' covariance (and the parameters' standard errors) into the published variance.
+
+    An indicator subclasses this class to take the defaults of its two flags."""
+
+    observes: bool = True
+    """Whether it looks at final samples at all (False: :meth:`observe` is not called, unless the
+    vehicle's tuner observes them)."""
+    passthrough: bool = False
+    """Whether its indication is always the filters' own variances (then the vehicle takes those as
+    they are and does not call :meth:`indicate`)."""
 
     def indicate(self, bank: FilterBank, params: ParamState, mode: str, filtered: Indication) -> Indication:
         """The accuracy of the estimate the vehicle is about to publish (never negative, never NaN);

@@ -42,7 +42,7 @@ from adaptnav.settings.structure import ScheduledSwitch, StructureSettings
 from adaptnav.structure import plain
 from adaptnav.structure.detectors import cusum, scale, stuck, timing, window
 from adaptnav.structure.pairs import PairAlarm, PairMonitor, pair_key
-from adaptnav.structure.policy import USE, Decision, Verdict
+from adaptnav.structure.policy import USE, Decision, StructurePolicy, Verdict
 from adaptnav.structure.presence import Presence, SensorTrack
 from adaptnav.structure.vote import Conflict, Isolation, vote
 from adaptnav.structure.watch import SensorWatch, Signal, Thresholds, conflict_margin, fresh_signal
@@ -68,7 +68,7 @@ def normalised(innovations: Sequence[Innovation]) -> tuple[float, ...] | None:
     return tuple(out)
 
 
-class FdiPolicy:
+class FdiPolicy(StructurePolicy):
     """Fault detection, isolation, quarantine and re-admission for one vehicle (see the module)."""
 
     def __init__(self, vehicle: str, settings: StructureSettings, config: EngineConfig | None = None,

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 from adaptnav.filters.kalman import Innovation
-from adaptnav.structure.policy import USE, Decision, Verdict
+from adaptnav.structure.policy import USE, Decision, StructurePolicy, Verdict
 from adaptnav.structure.presence import Presence
 from adaptnav.types import Code, Event, EventType, SensorSample
 
@@ -30,12 +30,11 @@ _ARMED = (0, False, 0)
 """(beyond the gate in a row, suspended, fits in a row) of a sensor the gate has not caught."""
 
 
-class GatePolicy:
+class GatePolicy(StructurePolicy):
     """An outlier gate of ``gate`` sigmas per sensor, suspended while a sensor's innovations stay
     beyond it; ``gate=None`` uses every sample."""
 
     lookback = 0.0
-    mode_override = None
 
     def __init__(self, vehicle: str, gate: float | None) -> None:
         self.vehicle = vehicle

@@ -50,14 +50,14 @@ class StructurePolicy(Protocol):
 
     Samples of an isolated sensor are judged too (so that it can be watched in quarantine) but used
     only with RESTORE. ``lookback`` is how far back (s of sample time) an ISOLATE's ``since`` may
-    reach: the vehicle keeps its states for that long."""
+    reach: the vehicle keeps its states for that long. A policy subclasses this class to take the
+    default of :attr:`mode_override`."""
 
     lookback: float
 
-    @property
-    def mode_override(self) -> Mode | None:
-        """The mode the vehicle must publish instead of the one its sensors in use give (None: theirs)."""
-        ...
+    mode_override: Mode | None = None
+    """The mode the vehicle must publish instead of the one its sensors in use give (None: theirs); a
+    policy may make it a property."""
 
     def judge(self, sensor: str, sample: SensorSample, innovations: Sequence[Innovation],
               presence: Presence) -> Verdict:

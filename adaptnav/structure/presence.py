@@ -119,6 +119,18 @@ class Presence:
         self.update()
         return track
 
+    def announce(self, name: str, on: bool | None = None, alive: bool | None = None) -> bool:
+        """Remember a command (``on``) or a liveliness change (``alive``) of a sensor that has not sent a
+        sample yet, for when it joins; False if it changes nothing."""
+        changed = False
+        if on is not None:
+            changed = self.announced.get(name) != on
+            self.announced[name] = on
+        if alive is not None:
+            changed = changed or self.announced_alive.get(name) != alive
+            self.announced_alive[name] = alive
+        return changed
+
     def remove(self, name: str) -> None:
         del self.tracks[name]
         self.update()

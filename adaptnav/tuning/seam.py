@@ -55,6 +55,10 @@ class ParamProposal(NamedTuple):
 class Tuner(Protocol):
     """Learns parameters from final samples and proposes them."""
 
+    observes: bool = True
+    """Whether it looks at final samples at all (False: the vehicle does not hand them out, unless its
+    accuracy indicator observes them)."""
+
     def observe(self, observation: Observation, params: ParamState) -> ParamProposal | None:
         """Take one final sample; return new parameters when a retune is due, else None."""
         ...

@@ -498,7 +498,7 @@ class Daemon:
         self.engine.restore(envelope["engine"])
         now_ns = time.time_ns()
         for vehicle in self.engine.vehicles:  # idle release counts from the restart
-            self.ingest._last_seen[self.prefix, vehicle] = now_ns
+            self.ingest.touch(self.prefix, vehicle, now_ns)
         self.stats.resumed_vehicles = len(self.engine.vehicles)
         age = time.time() - float(envelope.get("written_unix", time.time()))
         log.info("resumed %d vehicles from %s, written %.1f s ago", len(self.engine.vehicles), store.path, age)
