@@ -3,18 +3,19 @@
 For every sample the engine accepted:
 
 1. presence: a sensor seen for the first time joins (its error blocks enter the model);
-2. history: a late sample makes the vehicle go back (:mod:`adaptnav.filters.history`), else the state
-   before the sample is kept;
+2. history: a late sample makes the vehicle go back (:mod:`adaptnav.rewinding`, over the states
+   :mod:`adaptnav.filters.history` keeps), else the state before the sample is kept;
 3. filters: predict every axis to the sample time (:class:`~adaptnav.filters.bank.FilterBank`);
 4. structure policy: judge the sample's innovation (use, leave out, isolate, restore);
 5. filters: update with it, or not;
 6. accuracy indicator: the published variance; the estimate goes out;
 7. tuner and accuracy self-check: the samples that became final, once each, in time order; a
-   parameter proposal is applied bumplessly (``set_params``).
+   parameter proposal is applied bumplessly (:meth:`Vehicle.apply_proposal`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 from adaptnav.accuracy import INDICATORS, AccuracyIndicator, Indication
@@ -23,7 +24,8 @@ from adaptnav.filters.bank import FilterBank
 from adaptnav.filters.history import Entry, ReorderHistory
 from adaptnav.filters.kalman import UpdateResult
 from adaptnav.models.params import MotionParams, SensorParams
-from adaptnav.models.state import MOTION, ParamState
+from adaptnav.models.state import ParamState
+from adaptnav.rewinding import Rewinder
 from adaptnav.structure import POLICIES, Decision, StructurePolicy
 from adaptnav.structure.mode import steady_mode
 from adaptnav.structure.presence import Presence, SensorTrack
@@ -44,6 +46,7 @@ class Vehicle:
         self.bank: FilterBank | None = None
         self.policy: StructurePolicy = POLICIES[config.structure].from_config(name, config)
         self.history = ReorderHistory(config.reorder_window, self.policy.lookback)
+        self.rewinder = Rewinder(self)
         self.tuner: Tuner = TUNERS[config.tuning].from_config(name, config)
         self.indicator: AccuracyIndicator = INDICATORS[config.accuracy].from_config(name, config)
         self.seq = 0
@@ -70,7 +73,7 @@ class Vehicle:
             self.bank.rebuild(self.params)
             final = self.history.clear(self.bank.t)
         self.structure_changed()
-        return self._finalize(final, apply=False)
+        return self.finalize(final, apply=False)
 
     def structure_changed(self) -> None:
         """Call after a sensor joins, is switched, or its liveliness changes."""
@@ -145,32 +148,21 @@ class Vehicle:
                    n: dict[tuple[str, str], int] | None = None, evidence: dict[str, Any] | None = None,
                    code: Code = Code.PARAMS) -> list[Output]:
         """Retune: new parameter values (one for every axis, or a tuple per axis) take effect from the
-        next sample, without a jump of the state."""
-        axes = self.n_axes
-        per_axis = self.params.sensors
-        sources = dict(self.params.sources)
-        new_se = dict(self.params.se)
-        new_n = dict(self.params.n)
-        names: list[str] = []
-        new_motion = self.params.motion
-        if motion is not None:
-            new_motion = motion if isinstance(motion, tuple) else (motion,) * axes
-            sources[MOTION] = source
-            names.append(MOTION)
-        new_sensors = dict(per_axis)
-        for name, p in (sensors or {}).items():
-            if name in new_sensors:
-                new_sensors[name] = p if isinstance(p, tuple) else (p,) * axes
-                sources[name] = source
-                names.append(name)
-        for owner in names:
-            for key in [k for k in new_se if k[0] == owner]:
-                del new_se[key]
-            for key in [k for k in new_n if k[0] == owner]:
-                del new_n[key]
-        new_se.update(se or {})
-        new_n.update(n or {})
-        self.params = ParamState(new_motion, new_sensors, new_se, new_n, sources)
+        next sample, without a jump of the state (the standard errors ``se`` and sample counts ``n`` of
+        the owners given replace theirs, :meth:`ParamState.with_values`)."""
+        return self._retune(self.params.with_values(motion, sensors, source, se, n), t, reason, code, evidence)
+
+    def apply_proposal(self, proposal: ParamProposal, t: float | None) -> list[Output]:
+        """Retune with a tuner's proposal (learned values, with their standard errors and evidence)."""
+        p = proposal
+        return self._retune(self.params.with_values(p.motion, p.sensors, "learned", p.se, p.n), t,
+                            p.reason or "learned parameters", Code.LEARNED, p.evidence)
+
+    def _retune(self, params: ParamState, t: float | None, reason: str, code: Code,
+                evidence: Mapping[str, Any] | None) -> list[Output]:
+        """Hand the filters and the structure policy new parameters, bumplessly; the retune event and
+        the parameter report."""
+        self.params = params
         outputs: list[Output] = []
         if self.bank is not None:
             outputs += self._rebuild()
@@ -224,7 +216,7 @@ class Vehicle:
         final_now = True
         if newest is not None and t < newest:
             if self.history.can_reorder(t):
-                return outputs + self._reorder(sensor, sample)
+                return outputs + self.rewinder.reorder(sensor, sample)
             # Too late to go back: taken at the current time (the prediction does nothing).
             events.append(Event(self.name, t, EventType.ALARM, sensor,
                                 f"{newest - t:.3g} s older than the newest sample: taken at the current time",
@@ -234,12 +226,12 @@ class Vehicle:
             events.append(self.restart(t, f"a gap of {t - newest:.3g} s in the data"))
             final = self.history.clear(t)
         elif self.history.enabled:
-            self._keep_state(entry)
+            self.rewinder.keep_state(entry)
             final = self.history.record(entry)
             final_now = False
         else:
             final = []
-        estimate, judged = self._step(track, sample, entry)
+        estimate, judged = self.step(track, sample, entry)
         outputs.append(estimate)
         outputs += events
         outputs += judged
@@ -248,83 +240,14 @@ class Vehicle:
         if final_now:
             final.append(entry)
         if self._isolating is not None:
-            self._retake_without(*self._isolating)
+            isolated, since = self._isolating
+            self._isolating = None
+            self.rewinder.without(isolated, since)
         if final:
-            outputs += self._finalize(final)
+            outputs += self.finalize(final)
         return outputs
 
-    def _retake_without(self, sensor: str, since: float) -> None:
-        """Take out of the estimate the samples of ``sensor`` since ``since`` (a fault's onset, found
-        later): go back to before the first sample at or after it that the history still holds, and
-        take the later samples again without that sensor's."""
-        self._isolating = None
-        earlier, later = self.history.take_since(max(since, self.history.floor), inclusive=True)
-        if not later:
-            return
-        self._rewind(earlier + later, keep=sensor)
-        published = self.seq, self.last_estimate, self._next_params_t
-        assert self.bank is not None
-        for e in earlier:
-            self._retake(e)
-        for e in later:
-            if e.sensor != sensor:
-                self._retake(e)
-                continue
-            again = Entry(e.t, e.sensor, e.sample, None)
-            self._keep_state(again)
-            self.history.record(again)
-            self.bank.predict(e.t)
-            if self.bank.integrated(sensor):
-                self.bank.restart_integrator(sensor)
-            self.presence.tracks[sensor].accept(e.t)
-            again.result = ((), False)
-        self.seq, self.last_estimate, self._next_params_t = published
-
-    def _retake(self, e: Entry) -> list[Output]:
-        """Take a sample of the history again (after going back); returns what finalising said."""
-        again = Entry(e.t, e.sensor, e.sample, None)
-        self._keep_state(again)
-        final = self.history.record(again)
-        self._step(self.presence.tracks[e.sensor], e.sample, again)
-        return self._finalize(final, apply=False) if final else []
-
-    def _keep_state(self, entry: Entry) -> None:
-        """Give a new history entry the state that taking it changes (and, at a checkpoint, the whole
-        state), to go back to."""
-        entry.mark = self._mark(entry.sensor)
-        if self.history.wants_checkpoint(entry.t):
-            assert self.bank is not None
-            tracks = self.presence.tracks
-            entry.full = (entry.mark[0], {name: tr.timing() for name, tr in tracks.items()},
-                          {name: self.policy.mark(name) for name in tracks})
-
-    def _mark(self, sensor: str) -> tuple:
-        """The state that taking a sample of ``sensor`` changes, to go back to."""
-        assert self.bank is not None
-        return self.bank.mark(), self.presence.tracks[sensor].timing(), self.policy.mark(sensor)
-
-    def _rewind(self, entries: list[Entry], keep: str | None = None) -> None:
-        """Go back to the state before the first of ``entries`` (the structure policy's state of sensor
-        ``keep`` stays as it is: it has just decided about that sensor)."""
-        assert self.bank is not None
-        first = entries[0]
-        if first.mark is None:  # a checkpoint beyond the window: its whole state
-            marks, timings, policy_marks = first.full
-            self.bank.rewind(marks)
-            for name, timing in timings.items():
-                self.presence.tracks[name].restore_timing(timing)
-            for name, policy_mark in policy_marks.items():
-                if name != keep:
-                    self.policy.rewind(name, policy_mark)
-            return
-        self.bank.rewind(first.mark[0])
-        for e in reversed(entries):
-            _, timing, policy_mark = e.mark
-            self.presence.tracks[e.sensor].restore_timing(timing)
-            if e.sensor != keep:
-                self.policy.rewind(e.sensor, policy_mark)
-
-    def _step(self, track: SensorTrack, sample: SensorSample, entry: Entry) -> tuple[Estimate, list[Output]]:
+    def step(self, track: SensorTrack, sample: SensorSample, entry: Entry) -> tuple[Estimate, list[Output]]:
         """Predict, judge, update; the estimate and the policy's events."""
         bank = self.bank
         assert bank is not None
@@ -372,17 +295,6 @@ class Vehicle:
                 normalized[a] = float(r.innovation[k]) * scale
         return {"innovation": normalized, "innovation_sensor": sensor, "innovation_used": used}
 
-    def _reorder(self, sensor: str, sample: SensorSample) -> list[Output]:
-        """A sample older than the newest one processed, within the history: go back to just before
-        the first later sample (or to the checkpoint before it), take this one, then the later ones
-        again. Only this sample's outputs are returned; the later samples' estimates were published
-        already."""
-        earlier, later = self.history.take_since(sample.t)
-        self._rewind(earlier + later)
-        outputs = self._retake_all(earlier)
-        outputs += self.take(sensor, sample)
-        return outputs + self._retake_all(later)
-
     def restart(self, t: float, why: str) -> Event:
         """Start the filters again from the priors (the sensors and their bookkeeping stay)."""
         assert self.bank is not None
@@ -403,10 +315,10 @@ class Vehicle:
             track.unusable_reported = True
             outputs.append(Event(self.name, sample.t, EventType.ALARM, track.name, f"{why}: its samples are not used",
                                  Code.KIND_MISMATCH))
-        return outputs + self._finalize(final)
+        return outputs + self.finalize(final)
 
     # -- final samples: the tuner and the accuracy self-check --------------------------------------
-    def _finalize(self, entries: list[Entry], apply: bool = True) -> list[Output]:
+    def finalize(self, entries: list[Entry], apply: bool = True) -> list[Output]:
         """Hand the final samples to the tuner and the accuracy indicator, once each, in time order;
         apply the tuner's last proposal (or keep it for the next sample when ``apply`` is False)."""
         outputs: list[Output] = []
@@ -426,29 +338,20 @@ class Vehicle:
         if apply and self._proposal is not None:
             p, self._proposal = self._proposal, None
             t = entries[-1].t if entries else self.bank.t
-            again = self._back_to(p.since) if p.since is not None else []
-            outputs += self.set_params(p.motion, dict(p.sensors or {}), t, p.reason or "learned parameters",
-                                       "learned", dict(p.se or {}), dict(p.n or {}), p.evidence, Code.LEARNED)
-            outputs += self._retake_all(again)
+            again = self.rewinder.back_to(p.since) if p.since is not None else []
+            outputs += self.apply_proposal(p, t)
+            outputs += self.rewinder.retake_all(again)
         return outputs
 
-    def _back_to(self, since: float) -> list[Entry]:
-        """Go back to before the first sample after ``since`` that the history still holds (a
-        proposal that holds from then on); returns the entries to take again."""
-        earlier, later = self.history.take_since(max(since, self.history.floor))
-        if not later:
-            return earlier
-        self._rewind(earlier + later)
-        return earlier + later
+    @property
+    def published(self) -> tuple[int, Estimate | None, float | None]:
+        """What the published estimates have counted: the last sequence number, the last estimate and
+        the time the next parameter report is due (kept as they were while samples are taken again)."""
+        return self.seq, self.last_estimate, self._next_params_t
 
-    def _retake_all(self, entries: list[Entry]) -> list[Output]:
-        """Take ``entries`` again (their estimates were published already); what finalising said."""
-        outputs: list[Output] = []
-        published = self.seq, self.last_estimate, self._next_params_t
-        for e in entries:
-            outputs += self._retake(e)
-        self.seq, self.last_estimate, self._next_params_t = published
-        return outputs
+    @published.setter
+    def published(self, value: tuple[int, Estimate | None, float | None]) -> None:
+        self.seq, self.last_estimate, self._next_params_t = value
 
     # -- outputs -----------------------------------------------------------------------------------
     def estimate(self, t: float, fields: dict | None = None) -> Estimate:

@@ -31,3 +31,23 @@ def test_an_announcement_says_whether_it_changed_anything():
     assert presence.announce("gnss", alive=True)
     assert not presence.announce("gnss", on=False, alive=True)
     assert presence.join("gnss", "position", None).commanded_on is False
+
+
+def test_new_values_replace_the_standard_errors_and_counts_of_their_owners_only():
+    from adaptnav.models.params import MotionParams, SensorParams
+    from adaptnav.models.state import MOTION, ParamState
+
+    gnss, radio = SensorParams(kind="position", sigma2=4.0), SensorParams(kind="position", sigma2=9.0)
+    state = ParamState.uniform(MotionParams(C2=1.0), 2).with_sensor("gnss", gnss, "config")
+    state = state.with_sensor("radio", radio, "config")
+    state = state.with_values(sensors={"gnss": gnss, "radio": radio}, source="learned",
+                              se={("gnss", "sigma2"): (0.5, 0.5), ("radio", "sigma2"): (1.0, 1.0)},
+                              n={("gnss", "sigma2"): 100, ("radio", "sigma2"): 50})
+    learned = state.with_values(MotionParams(C2=2.0), {"gnss": (gnss, gnss.replace(sigma2=8.0)), "lidar": gnss},
+                                "learned", {(MOTION, "C2"): (0.1, 0.1)}, {(MOTION, "C2"): 10})
+    assert learned.motion == (MotionParams(C2=2.0),) * 2
+    assert learned.sensors["gnss"][1].sigma2 == 8.0 and "lidar" not in learned.sensors
+    assert learned.se == {("radio", "sigma2"): (1.0, 1.0), (MOTION, "C2"): (0.1, 0.1)}
+    assert learned.n == {("radio", "sigma2"): 50, (MOTION, "C2"): 10}
+    assert learned.sources == {MOTION: "learned", "gnss": "learned", "radio": "learned"}
+

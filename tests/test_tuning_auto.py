@@ -119,7 +119,7 @@ def test_retunes_are_bumpless(monkeypatch):
     """A retune hands the filter new parameters between two samples: the state's mean is carried
     unchanged, and the next estimate moves no more than an update normally does."""
     carried = []
-    original = Vehicle.set_params
+    original = Vehicle._retune
 
     def watched(self, *args, **kwargs):
         before = [f.x.copy() for f in self.bank.filters] if self.bank is not None else None
@@ -130,7 +130,7 @@ def test_retunes_are_bumpless(monkeypatch):
             carried.append((before, after, names))
         return out
 
-    monkeypatch.setattr(Vehicle, "set_params", watched)
+    monkeypatch.setattr(Vehicle, "_retune", watched)
     sc = load_scenario("tuning_three_position").model_copy(update={"duration": 600.0})
     outputs = _run(sc)[2]
     assert carried, "no retune happened"

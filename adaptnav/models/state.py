@@ -51,6 +51,33 @@ class ParamState:
         return replace(self, sensors={**self.sensors, name: (params,) * self.axes},
                        sources={**self.sources, name: source})
 
+    def with_values(self, motion: MotionParams | tuple[MotionParams, ...] | None = None,
+                    sensors: Mapping[str, SensorParams | tuple[SensorParams, ...]] | None = None,
+                    source: Source = "config", se: Mapping[tuple[str, str], tuple[float, ...]] | None = None,
+                    n: Mapping[tuple[str, str], int] | None = None) -> ParamState:
+        """The same state with new values of the motion and of some sensors (one for every axis, or a
+        tuple per axis; sensors it does not have are left out), from ``source``. The standard errors
+        and sample counts of the owners given are replaced by those of ``se`` and ``n`` (an owner
+        without any there was not estimated: 0 and no count)."""
+        sources = dict(self.sources)
+        owners: list[str] = []
+        new_motion = self.motion
+        if motion is not None:
+            new_motion = motion if isinstance(motion, tuple) else (motion,) * self.axes
+            sources[MOTION] = source
+            owners.append(MOTION)
+        new_sensors = dict(self.sensors)
+        for name, p in (sensors or {}).items():
+            if name in new_sensors:
+                new_sensors[name] = p if isinstance(p, tuple) else (p,) * self.axes
+                sources[name] = source
+                owners.append(name)
+        new_se = {k: v for k, v in self.se.items() if k[0] not in owners}
+        new_n = {k: v for k, v in self.n.items() if k[0] not in owners}
+        new_se.update(se or {})
+        new_n.update(n or {})
+        return ParamState(new_motion, new_sensors, new_se, new_n, sources)
+
     def without_sensor(self, name: str) -> ParamState:
         return replace(
             self,
