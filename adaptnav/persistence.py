@@ -20,7 +20,7 @@ from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.models.state import ParamState
 from adaptnav.structure.presence import Presence
 from adaptnav.tuning.seam import ParamProposal
-from adaptnav.types import Estimate, SensorSample
+from adaptnav.types import Estimate, SensorSample, key_from_text, key_text
 
 if TYPE_CHECKING:
     from adaptnav.vehicle import Vehicle
@@ -32,15 +32,6 @@ def _array(a: np.ndarray | None) -> list | None:
     return None if a is None else a.tolist()
 
 
-def _key(owner_name: tuple[str, str]) -> str:
-    return f"{owner_name[0]}|{owner_name[1]}"
-
-
-def _unkey(key: str) -> tuple[str, str]:
-    owner, name = key.split("|", 1)
-    return owner, name
-
-
 # ---------------------------------------------------------------- parameters
 
 
@@ -48,8 +39,8 @@ def params_to_data(p: ParamState) -> dict:
     return {
         "motion": [m.model_dump() for m in p.motion],
         "sensors": {name: [s.model_dump() for s in per_axis] for name, per_axis in p.sensors.items()},
-        "se": {_key(k): list(v) for k, v in p.se.items()},
-        "n": {_key(k): v for k, v in p.n.items()},
+        "se": {key_text(k): list(v) for k, v in p.se.items()},
+        "n": {key_text(k): v for k, v in p.n.items()},
         "sources": dict(p.sources),
     }
 
@@ -59,8 +50,8 @@ def params_from_data(d: dict) -> ParamState:
         motion=tuple(MotionParams.model_validate(m) for m in d["motion"]),
         sensors={name: tuple(SensorParams.model_validate(s) for s in per_axis)
                  for name, per_axis in d["sensors"].items()},
-        se={_unkey(k): tuple(v) for k, v in d["se"].items()},
-        n={_unkey(k): int(v) for k, v in d["n"].items()},
+        se={key_from_text(k): tuple(v) for k, v in d["se"].items()},
+        n={key_from_text(k): int(v) for k, v in d["n"].items()},
         sources=dict(d["sources"]),
     )
 
@@ -71,8 +62,8 @@ def _proposal_to_data(p: ParamProposal | None) -> dict | None:
     return {
         "motion": None if p.motion is None else [m.model_dump() for m in p.motion],
         "sensors": None if p.sensors is None else {k: [s.model_dump() for s in v] for k, v in p.sensors.items()},
-        "se": None if p.se is None else {_key(k): list(v) for k, v in p.se.items()},
-        "n": None if p.n is None else {_key(k): v for k, v in p.n.items()},
+        "se": None if p.se is None else {key_text(k): list(v) for k, v in p.se.items()},
+        "n": None if p.n is None else {key_text(k): v for k, v in p.n.items()},
         "reason": p.reason, "evidence": p.evidence,
     }
 
@@ -84,8 +75,8 @@ def _proposal_from_data(d: dict | None) -> ParamProposal | None:
         motion=None if d["motion"] is None else tuple(MotionParams.model_validate(m) for m in d["motion"]),
         sensors=None if d["sensors"] is None else {
             k: tuple(SensorParams.model_validate(s) for s in v) for k, v in d["sensors"].items()},
-        se=None if d["se"] is None else {_unkey(k): tuple(v) for k, v in d["se"].items()},
-        n=None if d["n"] is None else {_unkey(k): int(v) for k, v in d["n"].items()},
+        se=None if d["se"] is None else {key_from_text(k): tuple(v) for k, v in d["se"].items()},
+        n=None if d["n"] is None else {key_from_text(k): int(v) for k, v in d["n"].items()},
         reason=d["reason"], evidence=d["evidence"],
     )
 

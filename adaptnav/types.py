@@ -32,6 +32,26 @@ def is_name(name: object) -> bool:
     return isinstance(name, str) and _NAME.fullmatch(name) is not None
 
 
+KEY_SEPARATOR = "|"
+"""Between the two names of a key written as one string in a snapshot: (owner, parameter) of a
+standard error or a sample count, or the two sensors of a pair. No name has it (:data:`NAME_PATTERN`,
+and the parameters' names), so the key is read back unambiguously."""
+_OLD_SEPARATOR = "\x1f"
+"""What snapshots of the ``auto`` tuner written before put between the two names instead."""
+
+
+def key_text(key: tuple[str, str]) -> str:
+    """A key of two names as one string (:data:`KEY_SEPARATOR`), for a JSON object's keys."""
+    return f"{key[0]}{KEY_SEPARATOR}{key[1]}"
+
+
+def key_from_text(text: str) -> tuple[str, str]:
+    """The key a :func:`key_text` (or an older tuner snapshot) wrote."""
+    separator = _OLD_SEPARATOR if _OLD_SEPARATOR in text else KEY_SEPARATOR
+    first, second = text.rsplit(separator, 1)
+    return first, second
+
+
 class EventType(StrEnum):
     """wire-v1 ``Event.type``."""
 

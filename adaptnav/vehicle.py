@@ -22,7 +22,7 @@ from adaptnav.accuracy import INDICATORS, AccuracyIndicator, Indication
 from adaptnav.config import EngineConfig
 from adaptnav.filters.bank import FilterBank
 from adaptnav.filters.history import Entry, ReorderHistory
-from adaptnav.filters.kalman import UpdateResult
+from adaptnav.filters.kalman import UpdateResult, normalized
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.models.state import ParamState
 from adaptnav.rewinding import Rewinder
@@ -285,15 +285,15 @@ class Vehicle:
         """With ``config.innovations``: the optional Estimate fields of the sample just taken, its
         innovation per axis in units of its predicted standard deviation, its sensor and whether it
         was used (none for a sample that was not compared, or observed a direction for the first time)."""
-        if not results or not self.config.innovations or any(r.diffuse or r.variance <= 0.0 for r in results):
+        per_group = normalized(results) if results and self.config.innovations else None
+        if per_group is None:
             return None
         assert self.bank is not None
-        normalized = [0.0] * self.n_axes
-        for group, r in zip(self.bank.groups, results, strict=True):
-            scale = r.variance**-0.5
-            for k, a in enumerate(group):
-                normalized[a] = float(r.innovation[k]) * scale
-        return {"innovation": normalized, "innovation_sensor": sensor, "innovation_used": used}
+        per_axis = [0.0] * self.n_axes
+        for group, values in zip(self.bank.groups, per_group, strict=True):
+            for a, value in zip(group, values, strict=True):
+                per_axis[a] = value
+        return {"innovation": per_axis, "innovation_sensor": sensor, "innovation_used": used}
 
     def restart(self, t: float, why: str) -> Event:
         """Start the filters again from the priors (the sensors and their bookkeeping stay)."""

@@ -51,3 +51,11 @@ def test_new_values_replace_the_standard_errors_and_counts_of_their_owners_only(
     assert learned.n == {("radio", "sigma2"): 50, (MOTION, "C2"): 10}
     assert learned.sources == {MOTION: "learned", "gnss": "learned", "radio": "learned"}
 
+
+def test_a_key_of_two_names_reads_back_however_a_snapshot_wrote_it():
+    from adaptnav.types import key_from_text, key_text
+
+    assert key_text(("gnss", "sigma2")) == "gnss|sigma2"
+    assert key_from_text(key_text(("gnss", "sigma2"))) == ("gnss", "sigma2")
+    assert key_from_text("gnss\x1fsigma2") == ("gnss", "sigma2")  # the auto tuner's snapshots before
+    assert key_from_text(key_text(("motion", "C2"))) == ("motion", "C2")

@@ -54,6 +54,7 @@ import numpy as np
 
 from adaptnav.accuracy.parameters import Parameter, StepDerivatives
 from adaptnav.filters.kalman import UpdateResult
+from adaptnav.filters.recursion import carried_states, joseph, predicted, update_map, without_state
 from adaptnav.models.statespace import StateSpaceModel
 
 _NEGLIGIBLE = 1e-3
@@ -133,8 +134,7 @@ class GroupShadow:
     def P(self) -> np.ndarray:
         """The nominal covariance (the running filter's, at ``t``)."""
         if self._pending is not None:
-            Phi, PhiT, Qd = self._pending
-            self._P = Phi @ self._P @ PhiT + Qd
+            self._P = predicted(self._P, *self._pending)
             self._pending = None
         return self._P
 
@@ -196,7 +196,7 @@ class GroupShadow:
             r = max(result.variance * (1.0 - float(h @ K)), 0.0)
         sigma2 = self._sigma2[sensor]
         dr = self._dsigma2[sensor] * (r / sigma2) if sigma2 > 0.0 else self._dsigma2[sensor] * 0.0
-        A = self._eye - K[:, None] * h
+        A = update_map(K, h, self._eye)
         AT = A.T
         KK = K[:, None] * K
         if self.second.size:
@@ -212,7 +212,7 @@ class GroupShadow:
         D += dr[:, None, None] * KK
         self.D = D
         if nominal:
-            self.P = A @ self.P @ AT + r * KK
+            self.P = joseph(self.P, A, r, KK)
         if excess > 0.0 or offset is not None:
             self._unfed = 0
         if self.X is not None or excess > 0.0:
@@ -228,30 +228,18 @@ class GroupShadow:
 
     def reset_state(self, index: int, nominal: bool = True) -> None:
         """An integrator restarted: its row and column are zero in P and in every D."""
-        D = self.D.copy()
-        D[:, index, :] = 0.0
-        D[:, :, index] = 0.0
-        self.D = D
+        self.D = without_state(self.D, index)
         if self.second.size:
-            H = self.H.copy()
-            H[:, index, :] = 0.0
-            H[:, :, index] = 0.0
-            self.H = H
+            self.H = without_state(self.H, index)
         if self.X is not None:
-            X = self.X.copy()
-            X[index, :] = 0.0
-            X[:, index] = 0.0
-            self.X = X
+            self.X = without_state(self.X, index)
         if self.M is not None:
             M = self.M.copy()
             M[index, :] = 0.0
             self.M = M
         if not nominal:
             return
-        P = self.P.copy()
-        P[index, :] = 0.0
-        P[:, index] = 0.0
-        self.P = P
+        self.P = without_state(self.P, index)
 
     def anchor(self, P: np.ndarray) -> None:
         """Take the running filter's covariance at the current time as the nominal one."""
@@ -264,10 +252,7 @@ class GroupShadow:
         (theta D and theta^2 H: the part of P due to each source, so that Euler's sum stays P when a
         retune changes the values, :mod:`.parameters`), new states start from the priors, removed
         states are marginalised out."""
-        old = {name: i for i, name in enumerate(self.model.states)}
-        pairs = [(i, old[name]) for i, name in enumerate(model.states) if name in old]
-        new_ix = np.array([p[0] for p in pairs], dtype=int)
-        old_ix = np.array([p[1] for p in pairs], dtype=int)
+        new_ix, old_ix = carried_states(self.model.states, model.states)
         keep_new, keep_old = np.ix_(new_ix, new_ix), np.ix_(old_ix, old_ix)
         P = model.P0.copy()
         P[keep_new] = self.P[keep_old]

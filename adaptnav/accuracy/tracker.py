@@ -22,6 +22,7 @@ from adaptnav.accuracy.parameters import Parameter, parameters
 from adaptnav.accuracy.shadow import GroupShadow
 from adaptnav.filters.bank import FilterBank
 from adaptnav.filters.kalman import UpdateResult
+from adaptnav.filters.recursion import predicted
 from adaptnav.models.assembly import assemble
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.models.state import ParamState
@@ -270,7 +271,7 @@ class FilterShadows:
                 dt = record.t - prev.t
                 if dt > 0.0:
                     Phi, PhiT, Qd, *_ = shadow.steps.step(dt)
-                    prior = Phi @ prev.P[i] @ PhiT + Qd
+                    prior = predicted(prev.P[i], Phi, PhiT, Qd)
                 else:
                     prior = prev.P[i]
             steps.append(GroupStep(r, m, prior))

@@ -16,6 +16,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from adaptnav.filters.discretize import DiscretizationCache
+from adaptnav.filters.recursion import predicted
 from adaptnav.models.statespace import StateSpaceModel
 
 HORIZON_UPDATES = 4000
@@ -38,7 +39,7 @@ def steady_covariance(model: StateSpaceModel, intervals: Mapping[str, float], P:
     for _ in range(HORIZON_UPDATES):
         t_next, name = heapq.heappop(queue)
         Phi, PhiT, Qd = steps.step(t_next - t)
-        P = Phi @ P @ PhiT + Qd
+        P = predicted(P, Phi, PhiT, Qd)
         m = model.measurements[name]
         h = m.h
         r = 0.0 if m.integrator is not None else m.sigma2 / intervals[name]

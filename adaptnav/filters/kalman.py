@@ -4,7 +4,7 @@
   samples from any number of sensors).
 * Scalar (sequential) updates: the optimal-gain update as an exactly symmetric rank-one downdate,
   the diffuse updates in Joseph form, and predictions symmetrised every few steps, so the covariance
-  stays symmetric (to a few ulps) and positive semi-definite (DESIGN principle 5).
+  stays symmetric (to a few ulps) and positive semi-definite (docs/design.md, principle 5).
 * Exact diffuse initialisation (Koopman's two-part covariance P + kappa P_inf, kappa -> infinity) for
   the book's unbiasedness conditions C_i -> infinity (3.2): the time-varying filter then reproduces the
   book's unbiased kernels, e.g. the growing-window line fit (6.66) with D = 4 sigma^2/t (6.32).
@@ -17,11 +17,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
 
 from adaptnav.filters.discretize import DiscretizationCache
+from adaptnav.filters.recursion import carried_states, joseph, predicted, update_map, without_state
 from adaptnav.models.statespace import StateSpaceModel
 
 DIFFUSE_VARIANCE = 1e12
@@ -35,6 +37,22 @@ _SYMMETRIZE_EVERY = 8
 """A prediction leaves an asymmetry of a few ulps (the matrix products round differently on either
 side of the diagonal); every this many predictions the covariance is symmetrised again. Updates are
 exactly symmetric."""
+
+
+def in_sigmas(innovation: np.ndarray | list[float], variance: float) -> list[float]:
+    """Innovations in units of their predicted standard deviation sqrt(``variance``) (which is positive):
+    white N(0, 1) under the model. Every normalised innovation of the package is this one."""
+    s = variance**0.5
+    values = innovation.tolist() if isinstance(innovation, np.ndarray) else innovation
+    return [v / s for v in values]
+
+
+def normalized(compared: Sequence[Innovation | UpdateResult]) -> list[list[float]] | None:
+    """:func:`in_sigmas` of each group's innovations (one entry per group of axes that share a filter);
+    None while some group has nothing to compare with (diffuse, or no predicted variance)."""
+    if any(c.diffuse or not c.variance > 0.0 for c in compared):
+        return None
+    return [in_sigmas(c.innovation, c.variance) for c in compared]
 
 
 class Innovation(NamedTuple):
@@ -59,7 +77,7 @@ class Innovation(NamedTuple):
         """The largest innovation in units of its predicted standard deviation (0 when it has none)."""
         if self.diffuse or self.variance <= 0.0:
             return 0.0
-        return self.worst / self.variance**0.5
+        return in_sigmas([self.worst], self.variance)[0]
 
 
 class UpdateResult(NamedTuple):
@@ -78,7 +96,7 @@ class UpdateResult(NamedTuple):
         """The largest innovation in units of its predicted standard deviation (0 for a diffuse update)."""
         if self.diffuse or self.variance <= 0.0:
             return 0.0
-        return self.worst / self.variance**0.5
+        return in_sigmas([self.worst], self.variance)[0]
 
 
 class FilterMark(NamedTuple):
@@ -129,12 +147,11 @@ class ContinuousDiscreteKF:
             return
         Phi, PhiT, Qd = self._steps.step(dt)
         self.x = Phi.dot(self.x)
-        P = Phi.dot(self.P).dot(PhiT)
         self._unsymmetric += 1
-        if self._unsymmetric >= _SYMMETRIZE_EVERY:
-            P = (P + P.T) * 0.5
+        symmetrize = self._unsymmetric >= _SYMMETRIZE_EVERY
+        if symmetrize:
             self._unsymmetric = 0
-        self.P = P + Qd
+        self.P = predicted(self.P, Phi, PhiT, Qd, symmetrize)
         if self.Pinf is not None:
             self.Pinf = Phi @ self.Pinf @ PhiT
         self.t = t
@@ -192,23 +209,16 @@ class ContinuousDiscreteKF:
 
     def _joseph(self, K: np.ndarray, h: np.ndarray, r: float) -> None:
         """Joseph-form update (I - K h^T) P (I - K h^T)^T + r K K^T, valid for any gain K."""
-        A = self._eye - np.outer(K, h)
-        P = A @ self.P @ A.T
-        if r:
-            P += r * np.outer(K, K)
+        P = joseph(self.P, update_map(K, h, self._eye), r, np.outer(K, K))
         self.P = 0.5 * (P + P.T)
 
     def reset_state(self, index: int) -> None:
         """Set one state to zero with zero variance (restarting an accelerometer's interval integrator)."""
         self.x = self.x.copy()
         self.x[index] = 0.0
-        self.P = self.P.copy()
-        self.P[index, :] = 0.0
-        self.P[:, index] = 0.0
+        self.P = without_state(self.P, index)
         if self.Pinf is not None:
-            self.Pinf = self.Pinf.copy()
-            self.Pinf[index, :] = 0.0
-            self.Pinf[:, index] = 0.0
+            self.Pinf = without_state(self.Pinf, index)
 
     # -- rewinding ---------------------------------------------------------------------------------
     def mark(self) -> FilterMark:
@@ -250,10 +260,7 @@ class ContinuousDiscreteKF:
     # -- structure change --------------------------------------------------------------------------
     def set_model(self, model: StateSpaceModel) -> None:
         """Switch to another model between two samples, carrying every state the two share."""
-        old = {name: i for i, name in enumerate(self.model.states)}
-        pairs = [(i, old[name]) for i, name in enumerate(model.states) if name in old]
-        new_ix = np.array([p[0] for p in pairs], dtype=int)
-        old_ix = np.array([p[1] for p in pairs], dtype=int)
+        new_ix, old_ix = carried_states(self.model.states, model.states)
         x = np.zeros((model.n, self.signals))
         P = model.P0.copy()
         x[new_ix] = self.x[old_ix]

@@ -36,7 +36,7 @@ import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
-from adaptnav.filters.kalman import Innovation
+from adaptnav.filters.kalman import Innovation, normalized
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.settings.structure import ScheduledSwitch, StructureSettings
 from adaptnav.structure import plain
@@ -46,7 +46,7 @@ from adaptnav.structure.policy import USE, Decision, StructurePolicy, Verdict
 from adaptnav.structure.presence import Presence, SensorTrack
 from adaptnav.structure.vote import Conflict, Isolation, vote
 from adaptnav.structure.watch import SensorWatch, Signal, Thresholds, conflict_margin, fresh_signal
-from adaptnav.types import Code, Event, EventType, Mode, SensorSample
+from adaptnav.types import Code, Event, EventType, Mode, SensorSample, key_from_text, key_text
 
 if TYPE_CHECKING:
     from adaptnav.config import EngineConfig
@@ -59,13 +59,8 @@ DEFAULT_RATE = 1.0
 def normalised(innovations: Sequence[Innovation]) -> tuple[float, ...] | None:
     """The innovations in units of their predicted standard deviation, one per axis (groups in order);
     None while some group is diffuse (nothing to compare with yet)."""
-    out: list[float] = []
-    for inn in innovations:
-        if inn.diffuse or not inn.variance > 0.0:
-            return None
-        s = inn.variance**0.5
-        out.extend(v / s for v in inn.innovation.tolist())
-    return tuple(out)
+    groups = normalized(innovations)
+    return None if groups is None else tuple(v for group in groups for v in group)
 
 
 class FdiPolicy(StructurePolicy):
@@ -590,7 +585,7 @@ class FdiPolicy(StructurePolicy):
     def snapshot(self) -> dict:
         return {
             "watches": {name: plain.watch_to_data(w) for name, w in self.watches.items()},
-            "pairs": {"|".join(key): pair.snapshot() for key, pair in self.pairs.items()},
+            "pairs": {key_text(key): pair.snapshot() for key, pair in self.pairs.items()},
             "shadows": {name: shadow.snapshot() for name, shadow in self.shadows.items()},
             "saved": [[token, t, sensor, plain.saved_to_data(state)] for token, (t, sensor, state) in
                       self._saved.items()],
@@ -608,9 +603,8 @@ class FdiPolicy(StructurePolicy):
         self.watches = {name: plain.watch_from_data(d) for name, d in snap["watches"].items()}
         self.pairs = {}
         self._pair_index = {}
-        for key_text, psnap in snap["pairs"].items():
-            a, b = key_text.split("|", 1)
-            pair = self._pair(a, b)
+        for text, psnap in snap["pairs"].items():
+            pair = self._pair(*key_from_text(text))
             pair.restore(psnap)
         self.shadows = {}
         for name, ssnap in snap["shadows"].items():

@@ -23,7 +23,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from adaptnav.filters.kalman import ContinuousDiscreteKF
+from adaptnav.filters.kalman import ContinuousDiscreteKF, in_sigmas
 from adaptnav.filters.measurement import innovate, restart_integrator
 from adaptnav.models.assembly import assemble
 from adaptnav.models.params import MotionParams, SensorParams
@@ -138,7 +138,7 @@ class PairMonitor:
             if inn.diffuse or not inn.variance > 0.0:
                 f.apply(inn)
             else:
-                y = (inn.innovation * (1.0 / inn.variance**0.5)).tolist()
+                y = in_sigmas(inn.innovation, inn.variance)
                 z = scale.normalise(stream.scale, y)
                 self.last_nis = sum(v * v for v in z)
                 state, found = cusum.step(stream.cusum, z, t, k, h)

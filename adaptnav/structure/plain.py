@@ -11,7 +11,7 @@ from adaptnav.filters.kalman import FilterMark
 from adaptnav.structure.detectors import cusum, stuck, window
 from adaptnav.structure.pairs import PairMonitor, PairState, alarm_from_data, stream_from_data, stream_to_data
 from adaptnav.structure.watch import SensorWatch, Signal
-from adaptnav.types import Event
+from adaptnav.types import Event, key_from_text, key_text
 
 
 def _floats(xs: Any) -> tuple[float, ...]:
@@ -91,15 +91,15 @@ def _pair_state_from_data(d: dict, monitor: PairMonitor) -> PairState:
 def saved_to_data(state: Saved) -> dict:
     signal, pairs, shadow = state
     return {"signal": None if signal is None else signal_to_data(signal),
-            "pairs": {"|".join(key): _pair_state_to_data(p) for key, p in pairs.items()},
+            "pairs": {key_text(key): _pair_state_to_data(p) for key, p in pairs.items()},
             "shadow": None if shadow is None else _pair_state_to_data(shadow)}
 
 
 def saved_from_data(d: dict, monitors: dict[tuple[str, str], PairMonitor], shadow: PairMonitor | None) -> Saved:
     pairs = {}
-    for key_text, p in d["pairs"].items():
-        a, b = key_text.split("|", 1)
-        pairs[(a, b)] = _pair_state_from_data(p, monitors[(a, b)])
+    for text, p in d["pairs"].items():
+        key = key_from_text(text)
+        pairs[key] = _pair_state_from_data(p, monitors[key])
     kept = None
     if d["shadow"] is not None and shadow is not None:
         kept = _pair_state_from_data(d["shadow"], shadow)

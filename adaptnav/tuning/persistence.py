@@ -16,18 +16,10 @@ from adaptnav.tuning.matching import InnovationMatching
 from adaptnav.tuning.spectra import Channel
 from adaptnav.tuning.start import OwnRateResiduals
 from adaptnav.tuning.whittle import FitResult, Layout
+from adaptnav.types import key_from_text, key_text
 
 if TYPE_CHECKING:
     from adaptnav.tuning.auto import AutoTuner
-
-
-def _key(k: tuple[str, str]) -> str:
-    return f"{k[0]}\x1f{k[1]}"
-
-
-def _unkey(s: str) -> tuple[str, str]:
-    a, b = s.split("\x1f", 1)
-    return a, b
 
 
 def _fit_to_data(f: FitResult | None) -> dict | None:
@@ -65,7 +57,7 @@ def snapshot_auto(t: AutoTuner) -> dict:
                  for k, cs in t.sets.items()},
         "origin": {owner: _origin_to_data(o) for owner, o in t.origin.items()},
         "hints": t.hints,
-        "carried": [{_key(k): list(v) for k, v in c.items()} for c in t.carried],
+        "carried": [{key_text(k): list(v) for k, v in c.items()} for c in t.carried],
         "fits": [_fit_to_data(f) for f in t.fits],
         "structure": t.structure, "selected_at": t._selected_at,
         "guesses": {k: list(v) for k, v in t.guesses.items()},
@@ -100,7 +92,7 @@ def restore_auto(t: AutoTuner, snap: dict) -> None:
         t.sets[k] = cs
     t.origin = {owner: _origin_from_data(owner, o) for owner, o in snap["origin"].items()}
     t.hints = {k: list(v) for k, v in snap["hints"].items()}
-    t.carried = [{_unkey(k): (float(v[0]), float(v[1])) for k, v in c.items()} for c in snap["carried"]]
+    t.carried = [{key_from_text(k): (float(v[0]), float(v[1])) for k, v in c.items()} for c in snap["carried"]]
     t.fits = [_fit_from_data(f) for f in snap["fits"]]
     t.structure = [list(x) for x in snap["structure"]]
     t._selected_at = int(snap["selected_at"])
