@@ -2,8 +2,7 @@
 both know the true parameters, and mistuned priors lose efficiency."""
 
 import pytest
-
-from adaptnav.apps.bench.efficiency import efficiency_rows
+from bench_parts import efficiency_rows
 
 
 def test_engine_with_true_priors_is_the_ideal_filter_and_mistuning_costs():

@@ -12,10 +12,10 @@ import math
 
 import numpy as np
 import pytest
+from bench_parts import harness as h
+from bench_parts import nominal, scaled_white, white_only
 from scipy.linalg import expm
 
-from adaptnav.apps.bench import harness as h
-from adaptnav.apps.bench.harness_configs import nominal, scaled_white, white_only
 from adaptnav.evaluation.scoring import ScoreAccumulator, pieces, ratio_with_se
 from adaptnav.evaluation.segments import SegmentSpec, complement, mask, merge, scenario_segments
 from adaptnav.models.assembly import assemble

@@ -12,21 +12,22 @@ import math
 
 import numpy as np
 import pytest
-from scipy.linalg import solve_continuous_are
-
-from adaptnav.apps.bench.harness import bench_scenario
-from adaptnav.apps.bench.harness_configs import scaled_white
-from adaptnav.apps.bench.peers import (
+from bench_parts import (
     PEERS,
     CovarianceMatchingKF,
     EMOffline,
     MahalanobisGateKF,
     NominalKF,
+    ReferenceFilter,
     SageHusaKF,
+    ScheduledReference,
     VBAdaptiveKF,
+    bench_scenario,
+    known_schedules,
+    scaled_white,
 )
-from adaptnav.apps.bench.peers.ideal import ScheduledReference, known_schedules
-from adaptnav.apps.bench.reference import ReferenceFilter
+from scipy.linalg import solve_continuous_are
+
 from adaptnav.sim import load_scenario, simulate
 from adaptnav.sim.timeline import NS
 from adaptnav.types import Estimate, SensorSample

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bench_parts import scaled_white
 from rerun.chunk import RrdReader
 
-from adaptnav.apps.bench.harness_configs import scaled_white
 from adaptnav.apps.evaluate import VehicleRecord, add_arguments, pair, run_evaluate
 from adaptnav.apps.replay import replay
 from adaptnav.apps.simulate import write_simulation

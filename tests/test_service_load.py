@@ -8,8 +8,8 @@ import socket
 import threading
 
 import zenoh
+from bench_parts import run_load
 
-from adaptnav.apps.bench.service import run_load
 from adaptnav.engine import Engine
 from adaptnav.io.zenoh.config import client_config, open_session
 from adaptnav.io.zenoh.daemon import Daemon

@@ -1,10 +1,7 @@
 """``adaptnav bench structure`` measures what it says: one case, one run, through the shared harness."""
 
 import numpy as np
-
-from adaptnav.apps.bench.structure import FDI, GATE, MAHALANOBIS, run_case
-from adaptnav.apps.bench.structure_cases import CASES, Case
-from adaptnav.apps.bench.structure_metrics import worst_excursion
+from bench_parts import CASES, FDI, GATE, MAHALANOBIS, Case, run_case, worst_excursion
 
 
 def test_the_bias_case_is_measured_against_the_ideal_filter():

@@ -8,8 +8,8 @@ import math
 
 import numpy as np
 import pytest
+from bench_parts import JOINED, join
 
-from adaptnav.apps.bench.tuning_axes import JOINED, join
 from adaptnav.config import EngineConfig
 from adaptnav.engine import Engine
 from adaptnav.sim import load_scenario, parse_scenario, simulate
