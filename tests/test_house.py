@@ -59,3 +59,18 @@ def test_a_key_of_two_names_reads_back_however_a_snapshot_wrote_it():
     assert key_from_text(key_text(("gnss", "sigma2"))) == ("gnss", "sigma2")
     assert key_from_text("gnss\x1fsigma2") == ("gnss", "sigma2")  # the auto tuner's snapshots before
     assert key_from_text(key_text(("motion", "C2"))) == ("motion", "C2")
+
+
+def test_the_fault_detection_is_split_into_parts_of_a_readable_size():
+    """No class of the structure role is past 300 lines; the fault detection's functions take one
+    per-sample context, not a dozen arguments, and none is past 50 lines."""
+    import ast
+
+    for path in sorted((PACKAGE / "structure").rglob("*.py")):
+        fdi = path.stem.startswith("fdi") or path.stem == "quarantine"
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ClassDef):
+                assert node.end_lineno - node.lineno < 300, (path.name, node.name)
+            elif fdi and isinstance(node, ast.FunctionDef):
+                assert len(node.args.args) <= 7, (path.name, node.name)
+                assert node.end_lineno - node.lineno <= 50, (path.name, node.name)

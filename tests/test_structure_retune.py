@@ -44,8 +44,8 @@ def test_the_pairwise_tests_take_the_parameters_in_use():
     assert retuned == []  # the same data judged against the learned model: no fault
 
     policy = engine.vehicles["aircraft"].policy
-    assert policy._params("gnss").B2 == 400.0
+    assert policy.state.params("gnss").B2 == 400.0
     restored = Engine(engine.config)
     restored.restore(engine.snapshot())
-    assert restored.vehicles["aircraft"].policy._params("gnss").B2 == 400.0
+    assert restored.vehicles["aircraft"].policy.state.params("gnss").B2 == 400.0
     assert restored.snapshot() == engine.snapshot()
