@@ -1,10 +1,10 @@
 """The estimator without I/O: samples and commands in; estimates, parameter reports and events out.
 
-It never touches Zenoh, files, threads or the wall clock (DESIGN principle 1): the daemon, offline
+It never touches Zenoh, files, threads or the wall clock (docs/design.md, principle 1): the daemon, offline
 replay, tests and benchmarks all drive this same object, so replay is deterministic. Several vehicles
 run side by side (:mod:`adaptnav.vehicle`).
 
-Inputs are checked where they enter (DESIGN principle 6): a malformed sample becomes an
+Inputs are checked where they enter (docs/design.md, principle 6): a malformed sample becomes an
 ``input_rejected`` event with its :class:`~adaptnav.types.Code` and a counter, never an exception, and
 nothing already accepted is lost. A vehicle exists once one of its samples is accepted, never for a
 sample that is rejected, and no input grows the engine without bound (:class:`~adaptnav.config.Limits`).
@@ -182,7 +182,7 @@ class Engine:
                 self._announce(vehicle, command.sensor, on=on)
             return [Event(vehicle, t, EventType.STRUCTURE, command.sensor,
                           f"{command.type} announced before its first sample", Code.ANNOUNCED)]
-        if not v.switch(command.sensor, on):
+        if not v.switch(command.sensor, on=on):
             return []
         return [Event(vehicle, t, EventType.STRUCTURE, command.sensor,
                       f"{command.type} by command; filter uses {v.uses()}", Code.COMMAND)]
@@ -199,7 +199,7 @@ class Engine:
             elif not self._announce(vehicle, sensor, alive=alive):
                 return []
             return [Event(vehicle, stamp, kind, sensor, "liveliness, before its first sample", Code.LIVELINESS)]
-        if not v.set_alive(sensor, alive):
+        if not v.switch(sensor, alive=alive):
             return []
         return [Event(vehicle, stamp, kind, sensor, f"liveliness; filter uses {v.uses()}", Code.LIVELINESS)]
 

@@ -97,21 +97,17 @@ class Vehicle:
         False if it changes nothing."""
         return self.presence.announce(sensor, on, alive)
 
-    def switch(self, sensor: str, on: bool) -> bool:
-        """``sensor_on`` / ``sensor_off`` of a sensor that has joined; False if it changes nothing."""
+    def switch(self, sensor: str, on: bool | None = None, alive: bool | None = None) -> bool:
+        """A command (``on``: ``sensor_on`` / ``sensor_off``) or a liveliness change (``alive``) of a
+        sensor that has joined; False if it changes nothing."""
         track = self.presence.tracks[sensor]
-        if track.commanded_on == on:
+        before = track.commanded_on, track.alive
+        if on is not None:
+            track.commanded_on = on
+        if alive is not None:
+            track.alive = alive
+        if (track.commanded_on, track.alive) == before:
             return False
-        track.commanded_on = on
-        self.structure_changed()
-        return True
-
-    def set_alive(self, sensor: str, alive: bool) -> bool:
-        """The liveliness of a sensor that has joined; False if it changes nothing."""
-        track = self.presence.tracks[sensor]
-        if track.alive == alive:
-            return False
-        track.alive = alive
         self.structure_changed()
         return True
 
