@@ -41,7 +41,8 @@ class VehicleConfig(BaseModel):
 
 
 class Limits(BaseModel):
-    """Bounds on what input may make the engine hold (DESIGN principle 6: bad input stops at the edge).
+    """Bounds on what input may make the engine hold (docs/design.md, principle 6: bad input stops at the
+    edge).
 
     A sample beyond a limit is rejected with its code (``vehicle_limit``, ``sensor_limit``,
     ``axis_limit``, ``time_implausible``)."""

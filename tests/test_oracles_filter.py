@@ -1,4 +1,4 @@
-"""The time-varying ContinuousDiscreteKF against the book's closed forms (theory/ test oracles).
+"""The time-varying ContinuousDiscreteKF against the book's closed forms (its worked examples as test oracles).
 
 A white intensity sigma2 sampled every dt is fed as per-sample variance sigma2/dt. Steady states are
 compared exactly (to the convergence of the run) with the DARE of the same discretisation, and with

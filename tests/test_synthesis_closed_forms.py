@@ -1,4 +1,4 @@
-"""The book's closed forms (corrected) against the theory/ oracles and exact computations."""
+"""The book's closed forms (corrected) against the book's worked examples and exact computations."""
 
 from __future__ import annotations
 

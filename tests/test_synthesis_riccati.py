@@ -1,4 +1,4 @@
-"""Steady-state Riccati synthesis against exact closed forms and the theory/ Riccati oracles."""
+"""Steady-state Riccati synthesis against exact closed forms and the book's worked Riccati examples."""
 
 from __future__ import annotations
 

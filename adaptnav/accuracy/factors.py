@@ -14,7 +14,7 @@ For the position (and likewise the velocity) of one axis, with P the filter's va
   learned estimate theta^ ~ N(theta, SE^2) the actual error variance of the filter tuned to theta^ is
   linear in every true intensity at its gains: A = P(theta^) + (theta - theta^) g(theta^), exactly, and
   expanding g/P about theta^ gives E[A / P(theta^)] = 1 + u + O(SE^4) (errors of different parameters
-  independent). So V = P (1 + u) makes err^2/V unbiased to second order (DESIGN "How we measure"); for
+  independent). So V = P (1 + u) makes err^2/V unbiased to second order (docs/design.md, "How we measure"); for
   a rate parameter only the first term is kept (its fixed-gain curvature is not carried; its effect
   is small). This holds for *learned* values (source ``learned``): the gains follow the estimate, and
   its error from run to run is what costs. A value the tuner holds (a default, a configured value, a

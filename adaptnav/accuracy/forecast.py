@@ -2,7 +2,7 @@
 
 The book's indicator integrates (12.23) in dead reckoning and extrapolates (6.89) in memory mode;
 both are special cases of propagating the filter's covariance forward under the structure in use.
-Here that is done exactly for the continuous form of the model (DESIGN principle 5: the sampled
+Here that is done exactly for the continuous form of the model (docs/design.md, principle 5: the sampled
 meters have white intensity sigma^2, i.e. per-sample variance sigma^2/dt):
 
     dP/dt = F P + P F' + Q - (P H' + S) R^-1 (H P + S'),

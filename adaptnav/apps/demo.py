@@ -8,7 +8,7 @@ shows them); with ``--serve`` also a web viewer bound to loopback that shows the
 wire and holds each sensor's liveliness token; and a client that subscribes to the estimates and
 events. The estimator starts from its default priors (only the axis names are configured) and
 learns the rest from the data. At the end it prints what went through and the accuracy check
-of DESIGN's yardsticks (:func:`adaptnav.accuracy.calibration`): the RMS position error against
+of the yardsticks of docs/design.md (:func:`adaptnav.accuracy.calibration`): the RMS position error against
 the simulated truth, the RMS of the predicted sigma, and the calibration ratio
 mean(err² / predicted variance), which is 1 for an honest accuracy indication, over the second
 half of the run (past the start-up transient, whose huge initial variances would dominate). Runs headless; no

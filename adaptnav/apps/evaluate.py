@@ -13,7 +13,7 @@ published):
 * fault: from a sensor's ``fault`` or ``alarm`` event to its ``recovered`` event; recovery: after it;
 * steady: the rest; whole: everything.
 
-Figures (DESIGN.md "How we measure", :mod:`adaptnav.evaluation.scoring`): RMS error, calibration
+Figures (docs/design.md, "How we measure", :mod:`adaptnav.evaluation.scoring`): RMS error, calibration
 NEES = mean(err^2 / var) of the published variance (1 is honest) and the 2-sigma coverage (0.954), each
 with its SE from n_eff, the number of effectively independent samples (the errors are correlated over the
 filter's time constants). A row is flagged ``OFF`` when NEES lies outside [0.85, 1.2] or the coverage

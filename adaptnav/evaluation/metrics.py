@@ -1,4 +1,4 @@
-"""Yardsticks of DESIGN.md "How we measure": calibration of the predicted variance and efficiency.
+"""Yardsticks of docs/design.md, "How we measure": calibration of the predicted variance and efficiency.
 
 * calibration = mean of err^2 / predicted variance (1.0 is honest) and the share of errors inside the
   predicted 2-sigma band (about 95.4 % for Gaussian errors);

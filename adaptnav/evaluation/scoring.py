@@ -1,10 +1,11 @@
 """Scores of estimates against the truth over a segment, with the number of effectively independent samples.
 
-The yardsticks are DESIGN.md's ("How we measure"): the MSE (efficiency = MSE of the ideal filter / MSE),
-calibration mean(err^2 / var) of the predicted variance (1 is honest) and the share of errors inside the
-predicted 2-sigma band (95.45 % for Gaussian errors). Navigation errors are correlated over the filter's
-time constants (tens to thousands of seconds), so the number of samples says little about how well these
-figures are known: each figure comes with n_eff, the number of effectively independent samples.
+The yardsticks are those of docs/design.md ("How we measure"): the MSE (efficiency = MSE of the ideal
+filter / MSE), calibration mean(err^2 / var) of the predicted variance (1 is honest) and the share of
+errors inside the predicted 2-sigma band (95.45 % for Gaussian errors). Navigation errors are correlated
+over the filter's time constants (tens to thousands of seconds), so the number of samples says little
+about how well these figures are known: each figure comes with n_eff, the number of effectively
+independent samples.
 
 n_eff (Sokal's integrated autocorrelation time): with z = err / sqrt(var) the normalised error, pooled over
 all contiguous pieces of the segment (runs, axes, windows),

@@ -1,7 +1,7 @@
 """Exact discretisation of dx = F x dt + dW, E dW dW^T = Qc dt (Van Loan, 1978).
 
 For a step dt: Phi = exp(F dt) and Qd = int_0^dt exp(F s) Qc exp(F^T s) ds, both from one matrix
-exponential of the block matrix [[-F, Qc], [0, F^T]] dt. No Euler steps anywhere (DESIGN principle 5).
+exponential of the block matrix [[-F, Qc], [0, F^T]] dt. No Euler steps anywhere (docs/design.md, principle 5).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """How one sample enters the filter: the measurement row, the measured value and its noise variance.
 
 A point sensor (position, velocity meter) measures z = h x + v with Var v = sigma2 / interval: its
-white intensity averaged over the sample interval (DESIGN principle 5). An inertial accelerometer's
+white intensity averaged over the sample interval (docs/design.md, principle 5). An inertial accelerometer's
 output is its mean over the interval since its previous sample (2.72): the model's integrator state
 ``zeta`` accumulates it, so z = value * interval observes zeta with no extra noise, and zeta starts
 again from zero after every sample (:func:`restart_integrator`).

@@ -1,4 +1,4 @@
-"""Assemble the book's blocks into one state-space model per axis (DESIGN principle 2).
+"""Assemble the book's blocks into one state-space model per axis (docs/design.md, principle 2).
 
 States of the motion block (2.35)-(2.44), theory ch05-08 section 0.3:
 

@@ -3,7 +3,7 @@
 Names follow the book and wire-v1: ``C2`` and ``beta`` for the stationary-velocity motion (2.35)-(2.39),
 ``A2`` and ``alpha`` for the stationary-acceleration part (2.40)-(2.44), ``sigma2`` for a white-noise
 intensity (2.62), ``B2`` and ``gamma`` for the slow "systematic" component (2.61). A parameter set is a
-value: retuning means handing the running filter a new one (DESIGN principle 3).
+value: retuning means handing the running filter a new one (docs/design.md, principle 3).
 
 Priors of the deterministic components (``var_c0``, ``var_c1``, ``var_c2``) are variances; ``None``
 means a diffuse prior, the book's unbiasedness condition ``C_i -> infinity`` (3.2).

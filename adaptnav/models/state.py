@@ -1,5 +1,5 @@
 """The parameters a vehicle's filters use: per axis, the motion and every sensor's error model, with
-the standard error of each value and where the values come from (DESIGN principle 3: a value).
+the standard error of each value and where the values come from (docs/design.md, principle 3: a value).
 
 A vehicle's axes are the book's decoupled problems (section 2.1): they share the sensors, and each may
 have parameters of its own (along-track and cross-track motion differ; a GNSS is worse vertically).

@@ -1,6 +1,6 @@
 """The assembled continuous-time model of one axis, as plain arrays.
 
-dx = F x dt + dW with E[dW dW^T] = Qc dt (continuous intensities, DESIGN principle 5). Each sensor
+dx = F x dt + dW with E[dW dW^T] = Qc dt (continuous intensities, docs/design.md, principle 5). Each sensor
 contributes a :class:`Measurement`. Point sensors (position, velocity meters) are sampled as
 z_k = h x(t_k) + v_k with Var v_k = sigma2/dt (white intensity sigma2 averaged over the sample period).
 An inertial accelerometer measures x = s'' + Omega^2 s + n (2.72), whose s'' contains the motion's own

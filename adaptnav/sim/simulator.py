@@ -5,7 +5,7 @@ propagated over every event time: all scheduled samples (dropped ones too, so th
 change the truth), window starts and parameter breakpoints. Then
 
 * a point sensor (position, velocity) reports z = h x(t) + v, v ~ N(0, sigma2(t) / period), with
-  period = 1/rate (white intensity averaged over the period, DESIGN principle 5);
+  period = 1/rate (white intensity averaged over the period, docs/design.md, principle 5);
 * an accelerometer reports its integrator state zeta over the interval since its previous sample,
   divided by that interval, and zeta restarts from 0: its output is the exact interval mean of
   s'' + Omega^2 s + errors (2.72)-(2.74), the estimator's own measurement model.

@@ -56,7 +56,7 @@ class SensorTrack:
         """The averaging interval of a sample at ``t``; None when it is unknown (the first sample
         without a configured period, or the first after a gap for an integrating sensor).
 
-        A point sensor's white noise has per-sample variance sigma2 / interval (DESIGN principle 5):
+        A point sensor's white noise has per-sample variance sigma2 / interval (docs/design.md, principle 5):
         the interval is the configured period, else the time since the previous sample but never more
         than the typical one, so a sample after a dropout is not taken as more accurate. An
         accelerometer's output is its mean over the actual interval since its previous sample.

@@ -1,5 +1,5 @@
 """The ideal filter of the efficiency benchmark: a plain textbook Kalman filter that knows the true
-model and the true parameters (DESIGN.md "How we measure").
+model and the true parameters (docs/design.md, "How we measure").
 
 It is written independently of :mod:`adaptnav.filters` (a matrix exponential at every step, a
 Joseph-form update with a large finite prior instead of the exact diffuse start) and shares only the

@@ -1,6 +1,6 @@
 """The daemon's one bounded queue: many threads put, one worker takes everything waiting.
 
-Zenoh callbacks and the daemon's feeder threads only stamp and :meth:`Inbox.put` (DESIGN
+Zenoh callbacks and the daemon's feeder threads only stamp and :meth:`Inbox.put` (docs/design.md,
 principle 7); an item may stand for several messages (a feeder's batch), counted by its
 ``weight``. The worker :meth:`Inbox.take` s all that is waiting at once (up to a batch), so that
 the ingest can parse, feed and encode a batch in one go. A full inbox blocks the putting thread:

@@ -1,12 +1,12 @@
 """The level of a stream's squared normalised innovations, followed slowly.
 
 A Kalman filter's normalised innovations y = nu / sqrt(S) have E y^2 = 1 when its parameters are right
-(DESIGN: innovations are only as honest as the parameters). The tests compare a stream with its own
-recent level lambda instead (z = y / sqrt(lambda)), so that a parameter that is off by a constant
-factor, or drifts slowly, is not a fault, while a sudden change of mean or spread still is. lambda is
-an exponentially weighted mean of y^2 over ``memory`` samples that starts at 1 (the model's own
-level, worth ``memory`` samples); each term is capped at ``cap`` times the level, so one outlier moves
-it by at most cap / memory.
+(they are only as honest as the parameters: docs/design.md, the road of a learned parameter). The tests
+compare a stream with its own recent level lambda instead (z = y / sqrt(lambda)), so that a parameter
+that is off by a constant factor, or drifts slowly, is not a fault, while a sudden change of mean or
+spread still is. lambda is an exponentially weighted mean of y^2 over ``memory`` samples that starts at
+1 (the model's own level, worth ``memory`` samples); each term is capped at ``cap`` times the level, so
+one outlier moves it by at most cap / memory.
 """
 
 from __future__ import annotations

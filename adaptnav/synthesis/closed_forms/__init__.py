@@ -2,8 +2,7 @@
 
 Grouped by chapter: single sensors (ch. 3, 6-8), sensor pairs by region (ch. 9-10), memory mode
 (ch. 5), initial segments (§6.2, §9.2), sampled data (§11.2) and criticality (§6.5, §12.4).
-Corrections follow the errata tables of theory/ and are named in each result's
-``corrected`` field.
+Where the printed formula needed a correction, the result names it in its ``corrected`` field.
 """
 
 from adaptnav.synthesis.closed_forms.memory import memory_a_priori, memory_known_history, memory_known_initial

@@ -18,7 +18,7 @@ about the run besides the truth itself:
   true variance sigma2 (1 + (factor - 1) overlap / period) / period, the best a linear filter can do with
   them. A ``dropout`` leaves nothing to know (its samples never arrive).
 
-So no linear estimator of the same samples beats it: efficiency = MSE(ideal) / MSE <= 1 (DESIGN.md
+So no linear estimator of the same samples beats it: efficiency = MSE(ideal) / MSE <= 1 (docs/design.md,
 "How we measure"). Prediction steps use the exact Van Loan discretisation, computed once per model and
 step length.
 """

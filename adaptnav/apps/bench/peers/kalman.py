@@ -12,8 +12,8 @@ not from the exact diffuse start of :mod:`adaptnav.filters.kalman`.
 Measurements, as :class:`~adaptnav.apps.bench.reference.ReferenceFilter` takes them:
 
 * a point sensor (position, velocity meter) z = h x + v, Var v = sigma2 / period (the white intensity
-  averaged over the sample period, DESIGN principle 5); a sensor without a ``period`` uses the interval
-  since its previous sample, and its first sample is not used;
+  averaged over the sample period, docs/design.md, principle 5); a sensor without a ``period`` uses the
+  interval since its previous sample, and its first sample is not used;
 * an accelerometer is the mean of its output over the interval since its previous sample: the integrator
   state ``<sensor>.zeta`` holds the integral (its white noise is process noise there), so z = value * dt
   observes zeta with no measurement noise, and zeta restarts from zero after every sample, whether the
