@@ -19,6 +19,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from adaptnav.filters.discretize import DiscretizationCache
+from adaptnav.filters.recursion import joseph, predicted, update_map
 from adaptnav.models.statespace import StateSpaceModel
 
 HORIZON_UPDATES = 4000
@@ -64,7 +65,7 @@ def _schedule_recursion(design: StateSpaceModel, truth: StateSpaceModel | None, 
     for _ in range(HORIZON_UPDATES):
         t_next, name = heapq.heappop(queue)
         Phi, PhiT, Qd = steps.step(t_next - t)
-        P = Phi @ P @ PhiT + Qd
+        P = predicted(P, Phi, PhiT, Qd)
         m = design.measurements[name]
         h = m.h
         r = 0.0 if m.integrator is not None else m.sigma2 / intervals[name]
@@ -75,11 +76,10 @@ def _schedule_recursion(design: StateSpaceModel, truth: StateSpaceModel | None, 
             P = P - np.outer(PH, PH) / S
         if true_steps is not None and truth is not None:
             _, _, Qt = true_steps.step(t_next - t)
-            actual = Phi @ actual @ PhiT + Qt
             mt = truth.measurements[name]
             rt = 0.0 if mt.integrator is not None else mt.sigma2 / intervals[name]
-            A = np.eye(P.shape[0]) - np.outer(gain, h)
-            actual = A @ actual @ A.T + rt * np.outer(gain, gain)
+            actual = joseph(predicted(actual, Phi, PhiT, Qt), update_map(gain, h, np.eye(P.shape[0])), rt,
+                            np.outer(gain, gain))
         if m.integrator is not None:
             for M in (P, actual):
                 M[m.integrator, :] = 0.0

@@ -56,7 +56,7 @@ class SensorTrack:
         """The averaging interval of a sample at ``t``; None when it is unknown (the first sample
         without a configured period, or the first after a gap for an integrating sensor).
 
-        A point sensor's white noise has per-sample variance sigma2 / interval (DESIGN principle 5):
+        A point sensor's white noise has per-sample variance sigma2 / interval (docs/design.md, principle 5):
         the interval is the configured period, else the time since the previous sample but never more
         than the typical one, so a sample after a dropout is not taken as more accurate. An
         accelerometer's output is its mean over the actual interval since its previous sample.
@@ -118,6 +118,18 @@ class Presence:
         self.tracks[name] = track
         self.update()
         return track
+
+    def announce(self, name: str, on: bool | None = None, alive: bool | None = None) -> bool:
+        """Remember a command (``on``) or a liveliness change (``alive``) of a sensor that has not sent a
+        sample yet, for when it joins; False if it changes nothing."""
+        changed = False
+        if on is not None:
+            changed = self.announced.get(name) != on
+            self.announced[name] = on
+        if alive is not None:
+            changed = changed or self.announced_alive.get(name) != alive
+            self.announced_alive[name] = alive
+        return changed
 
     def remove(self, name: str) -> None:
         del self.tracks[name]
