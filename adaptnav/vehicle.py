@@ -54,8 +54,7 @@ class Vehicle:
         self._next_params_t: float | None = None
         self._proposal: ParamProposal | None = None
         """A proposal made while samples were finalised by a change of the model, applied next."""
-        # (a tuner that does not subclass its seam has the seam's default)
-        self._observing = getattr(self.tuner, "observes", Tuner.observes) or self.indicator.observes
+        self._observing = self.tuner.observes or self.indicator.observes
         """Whether a role looks at final samples (else they are not handed out at all)."""
         self._mode_key: tuple[str, ...] | None = None
         self._mode = Mode.MEMORY

@@ -21,7 +21,7 @@ def test_the_engine_asks_its_vehicles_and_the_daemon_its_ingest():
 def test_the_vehicle_probes_no_role_for_undeclared_members():
     vehicle = _source("vehicle.py")
     assert "hasattr(" not in vehicle
-    assert re.findall(r"getattr\(self\.(\w+)", vehicle) == ["tuner"]  # the tuners of adaptnav/tuning/
+    assert re.findall(r"getattr\(self\.(\w+)", vehicle) == []
 
 
 def test_an_announcement_says_whether_it_changed_anything():

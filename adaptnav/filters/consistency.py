@@ -54,7 +54,8 @@ def _schedule_recursion(design: StateSpaceModel, truth: StateSpaceModel | None, 
     """The design filter's covariance recursion over the sensors' schedule until it converges, and
     (with ``truth``) the actual error covariance of its gains under ``truth``'s noises."""
     steps = DiscretizationCache(design.F, design.Qc)
-    true_steps = DiscretizationCache(truth.F, truth.Qc) if truth is not None else None
+    same_q = truth is not None and np.array_equal(truth.Qc, design.Qc)
+    true_steps = DiscretizationCache(truth.F, truth.Qc) if truth is not None and not same_q else None
     queue = [(interval, name) for name, interval in sorted(intervals.items()) if interval > 0.0]
     heapq.heapify(queue)
     if not queue:
@@ -74,8 +75,9 @@ def _schedule_recursion(design: StateSpaceModel, truth: StateSpaceModel | None, 
         gain = PH / S if S > 0.0 else np.zeros_like(PH)
         if S > 0.0:
             P = P - np.outer(PH, PH) / S
-        if true_steps is not None and truth is not None:
-            _, _, Qt = true_steps.step(t_next - t)
+        if truth is not None:
+            # (white levels alone changed: the same process noise, no second discretisation)
+            Qt = Qd if true_steps is None else true_steps.step(t_next - t)[2]
             mt = truth.measurements[name]
             rt = 0.0 if mt.integrator is not None else mt.sigma2 / intervals[name]
             actual = joseph(predicted(actual, Phi, PhiT, Qt), update_map(gain, h, np.eye(P.shape[0])), rt,

@@ -54,7 +54,7 @@ from adaptnav.tuning.grid import CellGrid, Plan
 from adaptnav.tuning.jump import JumpWatch
 from adaptnav.tuning.matching import InnovationMatching
 from adaptnav.tuning.policy import RetunePolicy
-from adaptnav.tuning.seam import Observation, ParamProposal
+from adaptnav.tuning.seam import Observation, ParamProposal, Tuner
 from adaptnav.tuning.spectra import Channel
 from adaptnav.tuning.start import MIN_RESIDUALS, Guess, OwnRateResiduals, first_guess
 from adaptnav.tuning.whittle import FitResult
@@ -120,7 +120,7 @@ def _theta(fit: FitResult) -> dict[Key, float]:
     return {k: float(fit.theta[i]) for i, k in enumerate(fit.layout.names)}
 
 
-class AutoTuner:
+class AutoTuner(Tuner):
     """Online spectral self-tuning of one vehicle (see the module docstring)."""
 
     def __init__(self, vehicle: str, settings: TuningSettings | None = None) -> None:

@@ -5,13 +5,13 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from adaptnav.models.state import ParamState
-from adaptnav.tuning.seam import Observation, ParamProposal
+from adaptnav.tuning.seam import Observation, ParamProposal, Tuner
 
 if TYPE_CHECKING:
     from adaptnav.config import EngineConfig
 
 
-class FixedParams:
+class FixedParams(Tuner):
     """Learns nothing and proposes nothing."""
 
     observes = False

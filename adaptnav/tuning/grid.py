@@ -4,7 +4,7 @@ channels are brought to one time base before their correlations are estimated).
 The grid's cell length T is the longest sample period among the grid's sensors, and the cells are
 centred on the samples of that slowest sensor, so that jitter never moves its samples between cells.
 A faster sensor's cell value is the mean of its samples in the cell: for a white intensity sigma2 its
-noise variance is sigma2 / T whatever the rate (wire-v1; DESIGN principle 5), which is what makes the
+noise variance is sigma2 / T whatever the rate (wire-v1; docs/design.md, principle 5), which is what makes the
 channels comparable. A sensor whose period is more than :data:`SPARSE_RATIO` times the fastest one's
 (a fix every few minutes next to a 1 Hz meter) is not on the grid: its parameters come from its
 innovations (:mod:`.matching`).

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 from adaptnav.models.state import ParamState
 from adaptnav.settings.tuning import TuningSettings
 from adaptnav.tuning.detector import DetectorChain
-from adaptnav.tuning.seam import Observation, ParamProposal
+from adaptnav.tuning.seam import Observation, ParamProposal, Tuner
 
 if TYPE_CHECKING:
     from adaptnav.config import EngineConfig
@@ -46,7 +46,7 @@ def switch_point(ratio: float) -> float:
     return math.sqrt((ratio * s2 * s2 / 2.0 - 0.5) / (1.5 - 1.5 * ratio))
 
 
-class TwoLevelTuner:
+class TwoLevelTuner(Tuner):
     """Two fixed settings per position meter, switched on the detector chain's sigma estimate."""
 
     def __init__(self, vehicle: str, settings: TuningSettings | None = None) -> None:

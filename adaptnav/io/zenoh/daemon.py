@@ -19,7 +19,7 @@ Zenoh runs callbacks of different subscribers concurrently on several threads, s
 only stamp the receive time and put into ONE bounded :class:`~adaptnav.io.zenoh.inbox.Inbox`
 (no parsing, no estimation on Zenoh's threads); ONE worker thread takes everything waiting at once
 and is the only code that touches the ingest and its engine, the Rerun logger, the recorder and the
-snapshot store (DESIGN principle 7). Because samples and queries go through the same queue, a
+snapshot store (docs/design.md, principle 7). Because samples and queries go through the same queue, a
 ``state`` query answered by the worker comes after every sample that reached the daemon before it
 (a client can use one as a barrier). A Zenoh FIFO channel with a feeder thread was measured too: it
 costs the same CPU per sample and loses that order. Runs of
