@@ -2,8 +2,9 @@
 its configurations, the peers and the reference filter, the structure and service benchmarks, and
 the helpers of the tuning benchmark that tests share."""
 
-from adaptnav.apps.bench import harness
+from adaptnav.apps.bench import family_streams, harness
 from adaptnav.apps.bench.efficiency import efficiency_rows
+from adaptnav.apps.bench.family import seeds as family_seeds
 from adaptnav.apps.bench.harness import bench_scenario
 from adaptnav.apps.bench.harness_configs import nominal, scaled_white, white_only
 from adaptnav.apps.bench.peers import (
@@ -26,6 +27,7 @@ from adaptnav.apps.bench.tuning_axes import JOINED, join
 __all__ = [
     "CASES", "FDI", "GATE", "JOINED", "MAHALANOBIS", "PEERS", "Case", "CovarianceMatchingKF", "EMOffline",
     "MahalanobisGateKF", "NominalKF", "ReferenceFilter", "SageHusaKF", "ScheduledReference", "VBAdaptiveKF",
-    "bench_scenario", "efficiency_rows", "harness", "join", "known_schedules", "nominal", "run_case", "run_load",
+    "bench_scenario", "efficiency_rows", "family_seeds", "family_streams",
+    "harness", "join", "known_schedules", "nominal", "run_case", "run_load",
     "scaled_white", "white_only", "worst_excursion",
 ]

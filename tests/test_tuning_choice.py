@@ -10,8 +10,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from bench_parts import ReferenceFilter
 
-from adaptnav.apps.bench.peers.ideal import ReferenceFilter
 from adaptnav.config import EngineConfig
 from adaptnav.engine import Engine
 from adaptnav.models.params import MotionParams, SensorParams
