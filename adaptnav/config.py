@@ -52,10 +52,19 @@ class Limits(BaseModel):
     max_sensors: int = Field(default=32, ge=1)
     """Sensors per vehicle."""
     max_axes: int = Field(default=64, ge=1)
-    max_time_lead: float = Field(default=3600.0, gt=0.0, allow_inf_nan=False)
+    max_time_lead: float = Field(default=60.0, gt=0.0, allow_inf_nan=False)
     """How far (s) a sample's time may jump ahead of its vehicle's newest sample, beyond the receive
     time that passed in between: a time further ahead is implausible and never becomes the clock, unless
-    :attr:`consistent_jumps` samples in a row agree on the new time (the vehicle's clock really jumped)."""
+    :attr:`consistent_jumps` samples in a row agree on the new time (the vehicle's clock really jumped).
+    One sample that leaps ahead alone is rejected (``time_implausible``) and the later good samples of
+    its sensor and vehicle are taken: were it believed, it would become its sensor's clock and every
+    good sample after it would be ``not_increasing``. Between two samples of a live stream the receive
+    time passes as the sample time does (within the transport's jitter), so the lead stays near zero:
+    60 s allows for sensors on slightly different time bases, and for a replay put on the wire faster
+    than real time, whose sample time runs ahead of the receive time by at most the longest silence
+    of a vehicle."""
+    max_payload: int = Field(default=64 * 1024, ge=64, le=16 * 1024 * 1024)
+    """Bytes of one input payload (``too_large`` beyond)."""
     consistent_jumps: int = Field(default=3, ge=1)
     max_abs_time: float = Field(default=1e11, gt=0.0, allow_inf_nan=False)
     """No sample time is larger in magnitude (about 3,000 years)."""

@@ -10,10 +10,18 @@ nothing already accepted is lost. A vehicle exists once one of its samples is ac
 sample that is rejected, and no input grows the engine without bound (:class:`~adaptnav.config.Limits`).
 A well-formed sample always gets its estimate, even when it cannot be used (an outlier, or a kind that
 contradicts its sensor's): it is then left out of the update and an ``alarm`` event says why.
+
+One vehicle's failure is that vehicle's alone: an unexpected error while a vehicle takes a sample
+(a bug, or a state no check caught) becomes an ``alarm`` event with code ``internal_error``, logged
+once, and that vehicle restarts from its priors (its ``seq`` goes on) and takes the sample again; the
+other vehicles, and the other samples of a batch, are not touched. A run of samples older than the
+reorder window (a hung publisher's backlog) gives one ``late`` alarm at its start and one with the
+count at its end, not one per sample.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from collections import OrderedDict
 
@@ -26,6 +34,7 @@ from adaptnav.types import (
     Command,
     CommandType,
     Counters,
+    Estimate,
     Event,
     EventType,
     Output,
@@ -33,7 +42,11 @@ from adaptnav.types import (
 )
 from adaptnav.vehicle import Vehicle
 
+log = logging.getLogger(__name__)
+
 ENGINE_SNAPSHOT_VERSION = 1
+LATE_SUMMARY_EVERY = 1000
+"""A run of late samples of one sensor is summed up in one ``late`` alarm at its end, or every this many."""
 
 TIME_RESOLUTION = 1e-9
 """Two samples of one sensor closer than this (s: the nanosecond of the recordings' and Zenoh's
@@ -55,6 +68,17 @@ class Engine:
         """Per vehicle: samples in a row too far ahead of its clock, and the time of the last one."""
         self._pending: OrderedDict[tuple[str, str], tuple[bool | None, bool | None]] = OrderedDict()
         """(vehicle, sensor) -> (commanded on, alive) announced before the vehicle's first sample."""
+        self._late: dict[tuple[str, str], int] = {}
+        """(vehicle, sensor) -> late samples since the first of the current run (its alarm went out)."""
+        self._young: dict[str, int] = {}
+        """Vehicles with fewer than ``consistent_jumps`` samples accepted since they were created: their
+        clock was set by their first samples alone, which may be the odd ones."""
+        self._restart = False
+        """Set by :meth:`_check_against` when a young vehicle's first samples turn out to be on another
+        time base than the samples that agree after them."""
+        self.seq_floor: dict[str, int] = {}
+        """Vehicle -> the ``seq`` its estimates must go on above when it is created (a daemon that may
+        have published up to there before a crash sets it; see :meth:`_create`)."""
 
     # -- inputs ------------------------------------------------------------------------------------
     def feed(self, vehicle: str, sensor: str, sample: SensorSample, receive_t: float | None = None) -> list[Output]:
@@ -71,14 +95,94 @@ class Engine:
         if rejection is not None:
             code, reason = rejection
             return self.reject(vehicle, sensor, sample.t if math.isfinite(sample.t) else None, code, reason)
+        restarted: list[Output] = []
         if v is None:
             v = self._create(vehicle, len(sample.value))
+            self._young[vehicle] = 0
+        elif self._restart:
+            self._restart = False
+            behind = self._clock.pop(vehicle)[0] - sample.t
+            v = self._fresh(v)
+            self._young[vehicle] = 0
+            agree = self.config.limits.consistent_jumps
+            restarted.append(Event(vehicle, sample.t, EventType.STRUCTURE, None,
+                                   f"its first samples were {behind:.3g} s ahead of the {agree} in a row since: "
+                                   "the vehicle restarts from its priors on their time base", Code.GAP))
         clock = self._clock.get(vehicle)
         if clock is None or sample.t >= clock[0]:
             self._clock[vehicle] = (sample.t, receive_t)
         self._jumps.pop(vehicle, None)
-        self.counters.accepted += 1  # one estimate per accepted sample
-        return v.take(sensor, sample)
+        young = self._young.get(vehicle)
+        if young is not None:
+            if young + 1 >= self.config.limits.consistent_jumps:
+                del self._young[vehicle]
+            else:
+                self._young[vehicle] = young + 1
+        try:
+            outputs = restarted + v.take(sensor, sample)
+        except Exception as exc:  # that vehicle's failure, not the engine's
+            outputs = restarted + self._vehicle_failed(v, sensor, sample, exc)
+        else:
+            self.counters.accepted += 1  # one estimate per accepted sample
+        if self._late or any(type(o) is Event and o.code == Code.LATE for o in outputs):
+            outputs = self._aggregate_late(vehicle, sensor, outputs)
+        return outputs
+
+    def _vehicle_failed(self, v: Vehicle, sensor: str, sample: SensorSample, exc: Exception) -> list[Output]:
+        """A vehicle raised while taking a sample: it restarts from its priors (the sensors' commanded
+        and liveliness states and its ``seq`` carried over) and takes the sample again; if that fails too
+        the sample is rejected. Only this vehicle is touched."""
+        name = v.name
+        reason = _one_line(exc)
+        log.error("vehicle %s failed on a sample of %s (%s); it restarts from its priors", name, sensor, reason,
+                  exc_info=log.isEnabledFor(logging.DEBUG))
+        fresh = self._fresh(v)
+        event = Event(name, sample.t, EventType.ALARM, sensor,
+                      f"the estimator of this vehicle failed ({reason}): it restarts from its priors",
+                      Code.INTERNAL_ERROR)
+        try:
+            outputs = fresh.take(sensor, sample)
+        except Exception as again:
+            self._fresh(fresh)
+            log.error("vehicle %s failed again on that sample (%s): rejected", name, _one_line(again))
+            return [event, *self.reject(name, sensor, sample.t, Code.INTERNAL_ERROR,
+                                        f"the estimator fails on this sample ({_one_line(again)})")]
+        self.counters.accepted += 1
+        return [event, *outputs]
+
+    def _fresh(self, v: Vehicle) -> Vehicle:
+        """A new vehicle in ``v``'s place: from its priors, with what was commanded and announced of its
+        sensors, its ``seq`` going on."""
+        fresh = self.vehicles[v.name] = Vehicle(v.name, self.config, v.n_axes)
+        fresh.seq = v.seq
+        fresh.presence.announced.update(v.presence.announced)
+        fresh.presence.announced_alive.update(v.presence.announced_alive)
+        for name, track in v.presence.tracks.items():
+            fresh.presence.announced[name] = track.commanded_on
+            if track.alive is not None:
+                fresh.presence.announced_alive[name] = track.alive
+        return fresh
+
+    def _aggregate_late(self, vehicle: str, sensor: str, outputs: list[Output]) -> list[Output]:
+        """Keep the first ``late`` alarm of a run of late samples of one sensor; count the others and say
+        how many in one alarm when the run ends (or every :data:`LATE_SUMMARY_EVERY`)."""
+        key = (vehicle, sensor)
+        late = [o for o in outputs if type(o) is Event and o.code == Code.LATE and o.sensor == sensor]
+        if not late:
+            count = self._late.pop(key, None)
+            if not count:
+                return outputs
+            t = next((o.t for o in outputs if type(o) is Estimate), self._last_time(vehicle))
+            return [*outputs, _late_summary(vehicle, sensor, t, count)]
+        if key not in self._late:  # the first of a run: its alarm goes out
+            self._late[key] = 0
+            return outputs
+        count = self._late[key] = self._late[key] + 1
+        kept = [o for o in outputs if not (type(o) is Event and o.code == Code.LATE and o.sensor == sensor)]
+        if count >= LATE_SUMMARY_EVERY:
+            self._late[key] = 0
+            kept.append(_late_summary(vehicle, sensor, late[-1].t, count))
+        return kept
 
     def _check_against(self, name: str, v: Vehicle | None, sensor: str, sample: SensorSample,
                        receive_t: float | None) -> tuple[Code, str] | None:
@@ -101,6 +205,15 @@ class Engine:
             return None
         if n != v.n_axes:
             return Code.AXIS_COUNT, f"{n} axes, vehicle has {v.n_axes}"
+        if name in self._young:
+            clock_t = self._clock.get(name, (None, None))[0]
+            if clock_t is not None and clock_t - sample.t > limits.max_time_lead:
+                if not self._clock_jumped(name, sample.t):
+                    return Code.TIME_IMPLAUSIBLE, (
+                        f"t={sample.t!r} is {clock_t - sample.t:.3g} s behind the clock its vehicle's first samples "
+                        f"set (limit {limits.max_time_lead:g} s, unless {limits.consistent_jumps} in a row agree)")
+                self._restart = True  # they agree: the first samples were the odd ones
+                return None
         track = v.presence.tracks.get(sensor)
         if track is None:
             if len(v.presence.tracks) >= limits.max_sensors:
@@ -126,8 +239,10 @@ class Engine:
         return count >= limits.consistent_jumps
 
     def _create(self, name: str, n_axes: int) -> Vehicle:
-        """A new vehicle, with what was announced for its sensors before its first sample."""
+        """A new vehicle, with what was announced for its sensors before its first sample; its ``seq``
+        starts above :attr:`seq_floor` when that names it."""
         v = self.vehicles[name] = Vehicle(name, self.config, n_axes)
+        v.seq = self.seq_floor.pop(name, 0)
         for key in [k for k in self._pending if k[0] == name]:
             on, alive = self._pending.pop(key)
             if on is not None:
@@ -233,6 +348,9 @@ class Engine:
         """Forget a vehicle (idle for long); it starts afresh with its next sample."""
         self._clock.pop(vehicle, None)
         self._jumps.pop(vehicle, None)
+        self._young.pop(vehicle, None)
+        for key in [k for k in self._late if k[0] == vehicle]:
+            del self._late[key]
         return self.vehicles.pop(vehicle, None) is not None
 
     # -- introspection and persistence ---------------------------------------------------------------
@@ -253,26 +371,69 @@ class Engine:
             "clock": {name: list(c) for name, c in self._clock.items()},
             "jumps": {name: list(j) for name, j in self._jumps.items()},
             "pending": [[v, s, on, alive] for (v, s), (on, alive) in self._pending.items()],
+            "seq_floor": dict(self.seq_floor),
             "counters": {"accepted": self.counters.accepted, "rejected": self.counters.rejected,
                          "by_code": {str(k): n for k, n in self.counters.by_code.items()}},
         }
 
-    def restore(self, snap: dict) -> None:
+    def restore(self, snap: dict) -> dict[str, str]:
         """Resume from a :meth:`snapshot` (of an engine with the same configuration): the next outputs
-        are those the snapshotted engine would have given. Raises ValueError if it does not fit."""
-        if snap.get("version") != ENGINE_SNAPSHOT_VERSION:
-            raise ValueError(f"engine snapshot version {snap.get('version')!r}, expected {ENGINE_SNAPSHOT_VERSION}")
-        vehicles = {}
-        for name, vsnap in snap["vehicles"].items():
-            v = Vehicle(name, self.config, int(vsnap["axes"]))
-            restore_vehicle(v, vsnap)
+        are those the snapshotted engine would have given.
+
+        Each vehicle is checked as it is restored (:func:`~adaptnav.persistence.restore_vehicle`: shapes,
+        finite numbers, covariances positive semi-definite, ...): one whose data does not restore is
+        left out and starts afresh with its next sample (its ``seq`` going on above the snapshot's), the
+        others resume. Returns the vehicles left out, each with the reason. Raises ValueError if the
+        snapshot as a whole does not fit (another version, or not an engine snapshot at all); the
+        engine is then as it was."""
+        if not isinstance(snap, dict) or snap.get("version") != ENGINE_SNAPSHOT_VERSION:
+            version = snap.get("version") if isinstance(snap, dict) else None
+            raise ValueError(f"engine snapshot version {version!r}, expected {ENGINE_SNAPSHOT_VERSION}")
+        try:
+            entries = dict(snap["vehicles"])
+            clock = {str(name): (float(c[0]), None if c[1] is None else float(c[1]))
+                     for name, c in snap["clock"].items()}
+            jumps = {str(name): (int(j[0]), float(j[1])) for name, j in snap["jumps"].items()}
+            pending = OrderedDict(((str(v), str(s)), (on, alive)) for v, s, on, alive in snap["pending"])
+            c = snap["counters"]
+            counters = Counters(int(c["accepted"]), int(c["rejected"]),
+                                {Code(k): int(n) for k, n in c["by_code"].items()})
+            floor = {str(k): int(n) for k, n in snap.get("seq_floor", {}).items()}
+        except (KeyError, TypeError, ValueError, AttributeError, IndexError, RecursionError) as exc:
+            raise ValueError(f"not an engine snapshot ({_one_line(exc)})") from None
+        vehicles: dict[str, Vehicle] = {}
+        dropped: dict[str, str] = {}
+        for name, vsnap in entries.items():
+            try:
+                v = Vehicle(name, self.config, int(vsnap["axes"]))
+                restore_vehicle(v, vsnap)
+            except Exception as exc:  # RecursionError too: whatever a damaged file holds
+                dropped[str(name)] = _one_line(exc)
+                seq = vsnap.get("seq") if isinstance(vsnap, dict) else None
+                if type(seq) is int and seq > 0:
+                    floor[str(name)] = max(seq, floor.get(str(name), 0))
+                continue
             vehicles[name] = v
         self.vehicles = vehicles
-        self._clock = {name: (c[0], c[1]) for name, c in snap["clock"].items()}
-        self._jumps = {name: (int(j[0]), float(j[1])) for name, j in snap["jumps"].items()}
-        self._pending = OrderedDict(((v, s), (on, alive)) for v, s, on, alive in snap["pending"])
-        c = snap["counters"]
-        self.counters = Counters(c["accepted"], c["rejected"], {Code(k): n for k, n in c["by_code"].items()})
+        self._clock = {name: c for name, c in clock.items() if name not in dropped}
+        self._jumps = {name: j for name, j in jumps.items() if name not in dropped}
+        self._pending = pending
+        self._late = {}
+        self._young = {}
+        self.counters = counters
+        self.seq_floor = floor
+        return dropped
+
+
+def _late_summary(vehicle: str, sensor: str, t: float, count: int) -> Event:
+    return Event(vehicle, t, EventType.ALARM, sensor,
+                 f"{count} more sample(s) older than the reorder window: taken at the current time", Code.LATE,
+                 {"count": count})
+
+
+def _one_line(exc: BaseException) -> str:
+    text = f"{type(exc).__name__}: {exc}".splitlines()[0] if str(exc) else type(exc).__name__
+    return text if len(text) <= 200 else text[:197] + "..."
 
 
 def _check_sample(sample: SensorSample) -> tuple[Code, str] | None:

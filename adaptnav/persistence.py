@@ -5,6 +5,13 @@ their standard errors, the filters (means, covariances, diffuse parts), the reor
 states kept to go back to, the roles' own state (structure policy, tuner, accuracy indicator) and the
 output counters. Numbers are Python floats, which JSON writes with enough digits to read them back
 exactly: a vehicle restored from a snapshot gives bit-identical outputs to the one it was taken of.
+
+A snapshot is read back as untrusted data (a file on disk may be damaged or edited): restoring
+checks what the filters would run on, every mean and covariance of the filters and of the states kept
+to go back to, against the model (:func:`check_state`: shapes, finite numbers, covariances symmetric
+and positive semi-definite), and the last estimate and ``seq``; anything else that does not fit fails
+in the roles' own restoration. Any failure raises (ValueError for what the checks find), so that
+the caller can start that vehicle afresh instead.
 """
 
 from __future__ import annotations
@@ -175,6 +182,69 @@ def _estimate_from_data(vehicle: str, d: dict | None) -> Estimate | None:
                     tuple(d["var_velocity"]), tuple(d["sensors"]), d["mode"], d["extras"])
 
 
+# ---------------------------------------------------------------- checks
+
+_PSD_TOLERANCE = 1e-9
+"""Relative to a covariance's largest magnitude: how negative an eigenvalue or a variance may be from
+rounding alone."""
+
+
+def check_state(what: str, x: np.ndarray, P: np.ndarray, Pinf: np.ndarray | None, n: int, signals: int) -> None:
+    """Raise ValueError unless ``x`` (n x signals), ``P`` and ``Pinf`` (n x n) fit the model and are
+    finite, and the covariances are symmetric and positive semi-definite (within rounding)."""
+    if x.shape != (n, signals):
+        raise ValueError(f"{what}: x has shape {x.shape}, the model needs {(n, signals)}")
+    if not np.isfinite(x).all():
+        raise ValueError(f"{what}: x is not finite")
+    for name, m in (("P", P), ("Pinf", Pinf)):
+        if m is None:
+            continue
+        if m.shape != (n, n):
+            raise ValueError(f"{what}: {name} has shape {m.shape}, the model needs {(n, n)}")
+        if not np.isfinite(m).all():
+            raise ValueError(f"{what}: {name} is not finite")
+        scale = float(np.abs(m).max()) if m.size else 0.0
+        tolerance = _PSD_TOLERANCE * max(scale, 1e-300)
+        if not np.allclose(m, m.T, rtol=0.0, atol=1e3 * tolerance):
+            raise ValueError(f"{what}: {name} is not symmetric")
+        if m.size and float(np.diag(m).min()) < -tolerance:
+            raise ValueError(f"{what}: {name} has a negative variance")
+        if m.size and float(np.linalg.eigvalsh(0.5 * (m + m.T)).min()) < -1e3 * tolerance:
+            raise ValueError(f"{what}: {name} is not positive semi-definite")
+
+
+def _check_bank(v: Vehicle) -> None:
+    """Every filter of ``v`` and every filter state its history keeps fit their models (:func:`check_state`)."""
+    bank = v.bank
+    assert bank is not None
+    sizes = [(f.model.n, len(group)) for f, group in zip(bank.filters, bank.groups, strict=True)]
+    for i, f in enumerate(bank.filters):
+        if f.t is not None and not np.isfinite(f.t):
+            raise ValueError(f"filter {i}: t is not finite")
+        check_state(f"filter {i}", f.x, f.P, f.Pinf, *sizes[i])
+    for e in v.history.entries:
+        if not np.isfinite(e.t):
+            raise ValueError("a kept state's t is not finite")
+        for marks in (e.mark[0] if e.mark is not None else (), e.full[0] if e.full is not None else ()):
+            if len(marks) > len(sizes):
+                raise ValueError(f"a kept state has {len(marks)} filters, the bank {len(sizes)}")
+            for i, m in enumerate(marks):
+                check_state(f"kept state at t={e.t:g}, filter {i}", m.x, m.P, m.Pinf, *sizes[i])
+
+
+def _check_estimate(e: Estimate | None, n_axes: int) -> None:
+    if e is None:
+        return
+    if type(e.seq) is not int or e.seq < 0:
+        raise ValueError(f"last estimate: seq {e.seq!r}")
+    for name in ("position", "velocity", "var_position", "var_velocity"):
+        values = getattr(e, name)
+        if len(values) != n_axes or not all(type(x) in (int, float) and np.isfinite(x) for x in values):
+            raise ValueError(f"last estimate: {name} is not {n_axes} finite numbers")
+        if name.startswith("var") and min(values) < 0:
+            raise ValueError(f"last estimate: {name} is negative")
+
+
 # ---------------------------------------------------------------- vehicles
 
 
@@ -205,7 +275,8 @@ def snapshot_vehicle(v: Vehicle, history: bool = True) -> dict:
 
 
 def restore_vehicle(v: Vehicle, snap: dict) -> None:
-    """Load a :func:`snapshot_vehicle` into a new vehicle of the same name and axis count."""
+    """Load a :func:`snapshot_vehicle` into a new vehicle of the same name and axis count; raises
+    (ValueError for what the checks find, see the module docstring) if it is damaged or does not fit."""
     if snap.get("version") != SNAPSHOT_VERSION:
         raise ValueError(f"snapshot version {snap.get('version')!r}, expected {SNAPSHOT_VERSION}")
     if snap["name"] != v.name or snap["axes"] != v.n_axes:
@@ -219,8 +290,13 @@ def restore_vehicle(v: Vehicle, snap: dict) -> None:
                           float(snap["history"]["floor"]))
     else:
         v.history.floor = float(snap["history"]["floor"])
-    v.seq = int(snap["seq"])
+    if v.bank is not None:
+        _check_bank(v)
+    if type(snap["seq"]) is not int or snap["seq"] < 0:
+        raise ValueError(f"seq {snap['seq']!r} is not a count")
+    v.seq = snap["seq"]
     v.last_estimate = _estimate_from_data(v.name, snap["last_estimate"])
+    _check_estimate(v.last_estimate, v.n_axes)
     v._next_params_t = snap["next_params_t"]
     v._proposal = _proposal_from_data(snap["proposal"])
     v.policy.restore(snap["policy"])

@@ -78,6 +78,8 @@ class Code(StrEnum):
     KIND_MISMATCH = "kind_mismatch"
     LATE = "late"
     SEQ_GAP = "seq_gap"
+    OVERLOAD = "overload"
+    INTERNAL_ERROR = "internal_error"
     CUSUM = "cusum"
     NIS = "nis"
     VOTE = "vote"
@@ -101,6 +103,7 @@ class Code(StrEnum):
     RESET = "reset"
     GAP = "gap"
     REMOVED = "removed"
+    SNAPSHOT_REJECTED = "snapshot_rejected"
     # retune
     PARAMS = "params"
     LEARNED = "learned"

@@ -199,9 +199,10 @@ def test_a_time_far_ahead_of_the_receive_clock_is_rejected_with_its_code():
     e = Engine(EngineConfig(sensors={"p": SensorParams(kind="position", sigma2=100.0)}))
     for k in range(10):
         e.feed("v1", "p", SensorSample(float(k), "position", (1.0,)), receive_t=1000.0 + k)
-    ahead = e.feed("v1", "q", SensorSample(9.0 + 3601.0, "position", (1.0,)), receive_t=1009.5)
+    lead = e.config.limits.max_time_lead
+    ahead = e.feed("v1", "q", SensorSample(9.0 + 0.5 + lead + 1.0, "position", (1.0,)), receive_t=1009.5)
     assert [o.code for o in ahead] == ["time_implausible"]
-    fine = e.feed("v1", "q", SensorSample(9.0 + 3599.0, "position", (1.0,)), receive_t=1009.5)
+    fine = e.feed("v1", "q", SensorSample(9.0 + 0.5 + lead - 1.0, "position", (1.0,)), receive_t=1009.5)
     assert _estimates(fine)
     # a silence of ten days on both clocks is no lead at all
     later = e.feed("v1", "p", SensorSample(864000.0, "position", (1.0,)), receive_t=1009.5 + 864000.0)

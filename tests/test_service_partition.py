@@ -97,4 +97,5 @@ def test_two_daemons_share_a_fleet(tmp_path: Path) -> None:
             proc.terminate()
         for proc in (west, east):
             assert proc.wait(timeout=20) == 0
-    assert {p.name for p in (tmp_path / "state").iterdir()} == {"east.snapshot.json", "west.snapshot.json"}
+    assert {p.name for p in (tmp_path / "state").iterdir()} == {"east.snapshot.json", "west.snapshot.json",
+                                                                 "east.seq.json", "west.seq.json"}

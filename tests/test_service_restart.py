@@ -212,6 +212,6 @@ def test_a_daemon_killed_with_sigkill_resumes_from_its_periodic_snapshot(tmp_pat
     finally:
         second.terminate()
         assert second.wait(timeout=20) == 0
-    assert after[0]["seq"] == before["seq"] + 1 and after[0]["mode"] == "normal"
+    assert after[0]["seq"] > before["seq"] and after[0]["mode"] == "normal"  # (above what was reserved)
     # the filter's state was kept: its variance goes on from where it was, not from the start-up placeholder
     assert all(a < 2.0 * b for a, b in zip(after[0]["var_position"], before["var_position"], strict=True))

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from adaptnav.io.zenoh.config import DEFAULT_ENDPOINT, parse_endpoint
+from adaptnav.io.zenoh.config import DEFAULT_ENDPOINT, check_endpoints, parse_endpoint
 from adaptnav.io.zenoh.security import SecuritySettings
 from adaptnav.wire.keys import valid_prefix
 
@@ -30,9 +30,20 @@ def add_client_arguments(p: argparse.ArgumentParser, connect: bool = True) -> No
 
 
 def client_settings(args: argparse.Namespace) -> SecuritySettings | None:
-    """The ``--security`` settings, with ``--connect`` and ``--prefix`` checked; ValueError, one line."""
+    """The ``--security`` settings, with ``--connect`` and ``--prefix`` checked (a ``tls/`` endpoint
+    needs ``--security`` with a ``[tls] root_ca``); ValueError, one line."""
+    security = _security(args)
     if hasattr(args, "connect"):
         parse_endpoint(args.connect)
+        try:
+            check_endpoints((), (args.connect,), security)
+        except ValueError:
+            raise ValueError(f"Zenoh endpoint {args.connect!r}: connecting with tls needs --security FILE.toml "
+                             "with a [tls] root_ca") from None
+    return security
+
+
+def _security(args: argparse.Namespace) -> SecuritySettings | None:
     if not valid_prefix(args.prefix):
         raise ValueError(f"bad prefix {args.prefix!r}: '/'-separated non-empty chunks without * $ ? #")
     if not args.security:

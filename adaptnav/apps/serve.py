@@ -5,7 +5,8 @@ overridden by the command-line options. The daemon resumes from its snapshot in 
 directory when there is one (the same command line finds the same snapshot), snapshots every
 ``snapshot_interval_s`` and once more on SIGTERM or SIGINT, after the queued input is processed.
 Exit codes follow the CLI's policy (:mod:`adaptnav.apps.cli`): 0 after a clean stop, 1 when the
-daemon cannot run (the endpoint is taken), 2 for a bad option or configuration.
+daemon cannot run (the endpoint is taken) or its last snapshot could not be written (a read-only
+state directory, a full disk: said in one line), 2 for a bad option or configuration.
 """
 
 from __future__ import annotations
@@ -163,4 +164,11 @@ def run_serve(args: Namespace) -> int:
         while not stop.wait(0.5):
             pass
         log.info("stopping: processing what is queued, then a last snapshot")
+        daemon.stop()
+        if daemon.final_snapshot_error is not None:
+            store = daemon.options.snapshots
+            print(f"adaptnav serve: the last snapshot could not be written to {store.path if store else '?'}: "
+                  f"{daemon.final_snapshot_error} (what was learned since the last snapshot written is lost)",
+                  file=sys.stderr)
+            return 1
     return 0

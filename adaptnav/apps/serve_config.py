@@ -20,7 +20,9 @@ configuration (:class:`~adaptnav.config.EngineConfig`) under ``[engine]``::
     sigma2 = 1e6
 
 A file with none of the daemon's tables is read as the estimator's configuration alone (the
-format ``adaptnav replay --config`` takes), so one file serves both. Command-line options override
+format ``adaptnav replay --config`` takes), so one file serves both. The estimator's limits
+(``max_payload``, ``max_vehicles``, ...) are ``[engine.limits]`` in a service file; a ``[limits]``
+table there is taken as the same (docs/wire.md names it so). Command-line options override
 the file. Every error is one line naming the file and the field, without links.
 """
 
@@ -166,6 +168,19 @@ class ServiceConfig(BaseModel):
         """Validate plain data (a bare estimator configuration goes under ``engine``)."""
         if not set(data) & set(cls.model_fields):
             data = {"engine": data}
+        elif "limits" in data:  # the estimator's [limits] (docs/wire.md) in a service file: [engine.limits]
+            data = dict(data)
+            limits = data.pop("limits")
+            engine = dict(data.get("engine") or {})
+            inner = engine.get("limits") or {}
+            if not isinstance(limits, dict) or not isinstance(inner, dict):
+                raise ValueError(f"invalid configuration {source}: limits: a table of limits")
+            both = sorted(set(limits) & set(inner))
+            if both:
+                raise ValueError(f"invalid configuration {source}: limits.{both[0]}: set both in [limits] and "
+                                 "[engine.limits]")
+            engine["limits"] = {**inner, **limits}
+            data["engine"] = engine
         try:
             return cls.model_validate(data)
         except ValidationError as exc:

@@ -6,8 +6,17 @@ the reorder history, the roles' state: plain JSON-able data) and hands it to a
 temporary file in the same directory, is flushed and fsync'ed, then renamed over the previous
 snapshot and the directory fsync'ed: a crash at any point leaves either the old snapshot or the
 new one, never a torn file. At start the daemon loads the snapshot of its own name and resumes with
-:meth:`Engine.restore`; a snapshot that cannot be read or does not fit the configuration is moved
-aside (``*.rejected``) with a logged reason, and the daemon starts afresh.
+:meth:`Engine.restore`; a snapshot that cannot be read (not JSON, nested too deeply, not a snapshot)
+or does not fit the configuration is moved aside (``*.rejected``) with a logged reason, and the
+daemon starts afresh. A snapshot in which only some vehicles are damaged (NaN, wrong shapes, a
+covariance that is not positive semi-definite: :mod:`adaptnav.persistence`) is copied aside the same
+way, those vehicles start afresh and the others resume. A write that fails (a read-only directory, a
+full disk) is counted (:attr:`SnapshotStore.failures`, with the last error) and logged once until
+writes succeed again.
+
+Beside the snapshot, :class:`SeqReservations` keeps the estimate ``seq`` numbers each vehicle may have
+published (``<name>.seq.json``, written before the numbers are used), so that a daemon killed between
+two snapshots resumes above every number it may have published.
 
 The directory is ``$STATE_DIRECTORY`` when systemd provides one (``StateDirectory=``), else
 ``$XDG_STATE_HOME/adaptnav``, else ``~/.local/state/adaptnav``.
@@ -20,6 +29,7 @@ import hashlib
 import json
 import logging
 import os
+import shutil
 import threading
 import time
 from pathlib import Path
@@ -58,6 +68,8 @@ class SnapshotStore:
         self.path = self.directory / f"{name}.snapshot.json"
         self.writes = 0
         self.failures = 0
+        self.last_error: str | None = None
+        """Why the last write failed, while writes fail (None once one succeeds)."""
         self.last_write_s: float | None = None
         """Wall time (s since the epoch) of the last successful write."""
         self.last_bytes = 0
@@ -68,21 +80,16 @@ class SnapshotStore:
 
     def write(self, data: bytes) -> bool:
         """Write an encoded envelope atomically (temporary file, fsync, rename, fsync of the directory)."""
-        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
-        try:
-            self.directory.mkdir(parents=True, exist_ok=True)
-            with open(tmp, "wb") as f:
-                f.write(data)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, self.path)
-            _fsync_directory(self.directory)
-        except OSError as exc:
+        error = atomic_write(self.directory, self.path, data)
+        if error is not None:
             self.failures += 1
-            log.error("snapshot not written to %s: %s", self.path, exc.strerror or exc)
-            with contextlib.suppress(OSError):
-                tmp.unlink(missing_ok=True)
+            if error != self.last_error:
+                log.error("snapshot not written to %s: %s", self.path, error)
+            self.last_error = error
             return False
+        if self.last_error is not None:
+            log.info("snapshot written to %s again (after %d failures)", self.path, self.failures)
+        self.last_error = None
         self.writes += 1
         self.last_write_s = time.time()
         self.last_bytes = len(data)
@@ -102,6 +109,9 @@ class SnapshotStore:
         except ValueError as exc:
             self.reject(f"not JSON ({exc})")
             return None
+        except RecursionError:
+            self.reject("not JSON (nested too deeply to read)")
+            return None
         if not isinstance(envelope, dict) or envelope.get("format") != FORMAT:
             self.reject("not an adaptnav daemon snapshot")
             return None
@@ -113,11 +123,111 @@ class SnapshotStore:
     def reject(self, reason: str) -> None:
         """Move the snapshot aside (``<file>.rejected``) so the daemon starts afresh, and say why."""
         target = self.path.with_name(self.path.name + ".rejected")
-        log.warning("snapshot %s not used: %s; moved to %s", self.path, reason, target.name)
+        log.warning("snapshot %s not used (snapshot_rejected): %s; moved to %s", self.path, reason, target.name)
         try:
             os.replace(self.path, target)
         except OSError as exc:
             log.error("cannot move %s aside: %s", self.path, exc.strerror or exc)
+
+    def set_aside(self) -> None:
+        """Copy the snapshot aside (``<file>.rejected``), keeping it: some of its vehicles were not usable
+        (the others resumed from it, and it stays until the next snapshot replaces it)."""
+        target = self.path.with_name(self.path.name + ".rejected")
+        try:
+            shutil.copyfile(self.path, target)
+        except OSError as exc:
+            log.error("cannot copy %s aside: %s", self.path, exc.strerror or exc)
+
+
+def atomic_write(directory: Path, path: Path, data: bytes) -> str | None:
+    """Write ``data`` to ``path`` atomically (temporary file in ``directory``, fsync, rename, fsync of
+    the directory); None when done, else why not (the temporary file removed)."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+        _fsync_directory(directory)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        return str(exc.strerror or exc)
+    return None
+
+
+class SeqReservations:
+    """The estimate ``seq`` numbers reserved per vehicle (``<directory>/<name>.seq.json``).
+
+    Before a daemon publishes an estimate whose ``seq`` is beyond what is reserved for its vehicle, it
+    reserves the next :attr:`block` numbers and writes that down (atomically, fsync'ed). Killed at any
+    point, it has published nothing above what the file says, so the next daemon goes on above it:
+    a consumer never sees a ``seq`` again. Vehicles are bounded by the engine's ``max_vehicles``; the
+    file holds those the engine knows and those that were resumed."""
+
+    def __init__(self, directory: str | os.PathLike[str], name: str, block: int = 10_000) -> None:
+        if not is_name(name):
+            raise ValueError(f"bad daemon name {name!r} for a seq file")
+        self.directory = Path(directory)
+        self.path = self.directory / f"{name}.seq.json"
+        self.block = block
+        self.reserved: dict[str, int] = {}
+        self.writes = 0
+        self.failures = 0
+        self.last_error: str | None = None
+
+    def load(self) -> dict[str, int]:
+        """The reservations on disk (an unreadable or damaged file: none, logged)."""
+        try:
+            data = json.loads(self.path.read_bytes())
+        except FileNotFoundError:
+            return {}
+        except (OSError, ValueError, RecursionError) as exc:
+            log.error("seq reservations %s not readable (%s): estimate seq numbers may repeat once", self.path,
+                      getattr(exc, "strerror", None) or exc)
+            return {}
+        vehicles = data.get("vehicles") if isinstance(data, dict) else None
+        if not isinstance(vehicles, dict):
+            log.error("seq reservations %s: not a seq file; estimate seq numbers may repeat once", self.path)
+            return {}
+        self.reserved = {str(v): n for v, n in vehicles.items() if type(n) is int and n >= 0 and is_name(str(v))}
+        return dict(self.reserved)
+
+    def cover(self, highest: dict[str, int]) -> bool:
+        """Make sure every ``seq`` up to ``highest[vehicle]`` is reserved (writing the file when it is
+        not yet); False if the file could not be written (logged once, counted)."""
+        short = {v: n for v, n in highest.items() if n > self.reserved.get(v, -1)}
+        if not short:
+            return True
+        for vehicle, n in short.items():
+            self.reserved[vehicle] = n + self.block
+        return self._write()
+
+    def settle(self, exact: dict[str, int]) -> bool:
+        """At a clean stop: the numbers actually used (the next daemon goes on right after them)."""
+        self.reserved = dict(exact)
+        return self._write()
+
+    def forget(self, vehicles: set[str]) -> None:
+        """Vehicles released (their next life starts at 1): kept no longer (written with the next change)."""
+        for vehicle in vehicles:
+            self.reserved.pop(vehicle, None)
+
+    def _write(self) -> bool:
+        data = json.dumps({"format": "adaptnav-seq-reservations", "vehicles": self.reserved},
+                          separators=(",", ":")).encode()
+        error = atomic_write(self.directory, self.path, data)
+        if error is not None:
+            self.failures += 1
+            if error != self.last_error:
+                log.error("seq reservations not written to %s: %s", self.path, error)
+            self.last_error = error
+            return False
+        self.last_error = None
+        self.writes += 1
+        return True
 
 
 def encode(envelope: dict[str, Any]) -> bytes:

@@ -21,6 +21,7 @@ the prefixes it serves are bounded.
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -41,7 +42,8 @@ from adaptnav.types import (
 )
 from adaptnav.wire.encode import encode_estimate, encode_output
 from adaptnav.wire.keys import parse_topic, split_input_topic, topic, valid_prefix
-from adaptnav.wire.parse import MAX_PAYLOAD_BYTES, Rejection, parse_command, parse_sample
+from adaptnav.wire.ledger import ShedLedger
+from adaptnav.wire.parse import Rejection, parse_command, parse_sample
 
 log = logging.getLogger(__name__)
 
@@ -79,6 +81,8 @@ class IngestStats:
     """All events, ``input_rejected`` included."""
     unpublishable: int = 0
     """Outputs that could not be encoded (never expected: a bug upstream), logged and dropped."""
+    errors: int = 0
+    """Messages whose handling raised (never expected: a bug), each an ``internal_error`` alarm."""
     released: int = 0
     """Idle vehicles released."""
 
@@ -112,6 +116,14 @@ def _shown(name: str | None) -> str:
     return text if len(text) <= 70 else text[:67] + "..."
 
 
+def _failure(exc: BaseException, where: str) -> str:
+    """An unexpected error as one line, logged (the traceback at debug level)."""
+    text = f"{type(exc).__name__}: {exc}".splitlines()[0] if str(exc) else type(exc).__name__
+    text = text if len(text) <= 200 else text[:197] + "..."
+    log.error("input for %s: %s", _shown(where), text, exc_info=log.isEnabledFor(logging.DEBUG))
+    return text
+
+
 def _route(key: str, prefix: str | None) -> _Route | None:
     """The route of an input key, or None if it is not an input (of ``prefix``, when given)."""
     parts = split_input_topic(key)
@@ -131,13 +143,14 @@ class Ingest:
     """Routes, parses and feeds input messages; encodes the outputs (see the module docstring)."""
 
     def __init__(self, config: EngineConfig | None = None, prefix: str | None = None,
-                 max_payload: int = MAX_PAYLOAD_BYTES, idle_release_s: float | None = None,
+                 max_payload: int | None = None, idle_release_s: float | None = None,
                  engine: Engine | None = None) -> None:
         if prefix is not None:
             topic(prefix, "v", "event")  # ValueError on a bad prefix
         self.config = config or (engine.config if engine is not None else EngineConfig())
         self.prefix = prefix
-        self.max_payload = max_payload
+        self.max_payload = self.config.limits.max_payload if max_payload is None else max_payload
+        """Bytes of one payload (default: the configuration's ``limits.max_payload``)."""
         self.idle_release_ns = None if idle_release_s is None else int(idle_release_s * NS)
         self.stats = IngestStats()
         self._engines: dict[str, Engine] = {}
@@ -150,6 +163,8 @@ class Ingest:
         """(prefix, vehicle) -> receive time (ns) of its last accepted input."""
         self._seq: dict[tuple[str, str, str], int] = {}
         """(prefix, vehicle, sensor) -> ``seq`` of the sensor's last accepted sample."""
+        self._shed = ShedLedger()
+        """(prefix, vehicle, sensor) -> ``seq`` of the samples the daemon shed, until their gap is seen."""
 
     # -- engines -------------------------------------------------------------------------------------
     def engine(self, prefix: str | None = None) -> Engine | None:
@@ -194,14 +209,37 @@ class Ingest:
             if route is None:
                 stats.ignored += 1
                 parsed.append(None)
-            elif route.is_sensor:
-                stats.samples += 1
-                parsed.append((route, receive_ns, parse_sample(data, self.max_payload)))
-            else:
-                stats.commands += 1
-                parsed.append((route, receive_ns, parse_command(data, self.max_payload)))
-        fed = [None if item is None else (item[0], self._feed(*item)) for item in parsed]
+                continue
+            try:
+                if route.is_sensor:
+                    stats.samples += 1
+                    item = parse_sample(data, self.max_payload)
+                else:
+                    stats.commands += 1
+                    item = parse_command(data, self.max_payload)
+            except Exception as exc:  # never expected: a bug in the parser; this message only
+                item = Rejection(Code.INTERNAL_ERROR, f"the parser failed ({_failure(exc, key)})")
+            parsed.append((route, receive_ns, item))
+        fed = []
+        for entry in parsed:
+            if entry is None:
+                fed.append(None)
+                continue
+            try:
+                fed.append((entry[0], self._feed(*entry)))
+            except Exception as exc:  # one message's failure: the others of the batch go on
+                fed.append((entry[0], self._failed(entry[0], entry[2], exc)))
         return [[] if item is None else self._encode(*item) for item in fed]
+
+    def _failed(self, route: _Route, item: SensorSample | Command | Rejection, exc: Exception) -> list[Output]:
+        """An ``alarm`` (code ``internal_error``) for a message whose handling raised."""
+        stats = self.stats
+        stats.errors += 1
+        engine = self._engines.get(route.prefix)
+        t = item.t if isinstance(item.t, float) and math.isfinite(item.t) else (
+            engine._last_time(route.vehicle) if engine is not None else 0.0)
+        return [Event(route.vehicle, t, EventType.ALARM, route.sensor,
+                      f"handling this input failed ({_failure(exc, route.vehicle)})", Code.INTERNAL_ERROR)]
 
     def _feed(self, route: _Route, receive_ns: int, item: SensorSample | Command | Rejection) -> list[Output]:
         """What the engine makes of one routed input."""
@@ -227,16 +265,43 @@ class Ingest:
         return outputs
 
     def _seq_gap(self, route: _Route, sample: SensorSample) -> list[Output]:
-        """An ``alarm`` when an accepted sample's ``seq`` skips numbers: samples were lost on the way."""
+        """An ``alarm`` when an accepted sample's ``seq`` skips numbers: samples were lost on the way
+        (those the daemon shed itself, :meth:`shed`, are not: they have an ``overload`` event)."""
         key = (route.prefix, route.vehicle, route.sensor or "")
         last = self._seq.get(key)
         self._seq[key] = sample.seq  # type: ignore[assignment]
+        shed = self._shed.explained(key, last, sample.seq) if self._shed else 0  # type: ignore[arg-type]
         if last is None or not sample.seq > last + 1:  # type: ignore[operator]
             return []
-        lost = sample.seq - last - 1  # type: ignore[operator]
+        lost = sample.seq - last - 1 - shed  # type: ignore[operator]
+        if not lost > 0:
+            return []
         return [Event(route.vehicle, sample.t, EventType.ALARM, route.sensor,
                       f"{lost} sample(s) lost before this one (seq {last} -> {sample.seq})", Code.SEQ_GAP,
-                      {"lost": lost, "after_seq": last, "before_seq": sample.seq})]
+                      {"lost": lost, "after_seq": last, "before_seq": sample.seq, **({"shed": shed} if shed else {})})]
+
+    def shed(self, key: str, seqs: Iterable[int]) -> None:
+        """Samples on sensor ``key`` with these ``seq`` numbers never reached the ingest: the daemon shed
+        them (its queue was full). The ``seq`` gap they leave is theirs, not a loss in transport."""
+        route = self._route_of(key)
+        if route is None or not route.is_sensor or route.sensor is None:
+            return
+        self._shed.add((route.prefix, route.vehicle, route.sensor), seqs)
+
+    def encode_for(self, prefix: str, vehicle: str, outputs: list[Output]) -> list[Published]:
+        """Outputs of ``vehicle`` made outside the ingest (the daemon's own events), encoded for its keys."""
+        return self._encode(_Route(prefix, vehicle, None, False, None, _output_keys(prefix, vehicle)), outputs)
+
+    def overload(self, key: str, count: int, detail: str) -> list[Published]:
+        """The ``alarm`` (code ``overload``) of ``count`` inputs on ``key`` that the daemon shed, encoded for
+        the vehicle's event key (nothing for a key that is not an input)."""
+        route = self._route_of(key)
+        if route is None:
+            return []
+        engine = self._engines.get(route.prefix)
+        t = engine._last_time(route.vehicle) if engine is not None else 0.0
+        event = Event(route.vehicle, t, EventType.ALARM, route.sensor, detail, Code.OVERLOAD, {"shed": count})
+        return self._encode(route, [event])
 
     def liveliness(self, key: str, alive: bool, receive_ns: int) -> list[Published]:
         """A sensor's liveliness token ``<prefix>/<vehicle>/alive/<sensor>`` appeared or went."""
@@ -269,7 +334,7 @@ class Ingest:
                     else:
                         stats.events += 1
                         stats.rejected += output.type == EventType.INPUT_REJECTED  # type: ignore[union-attr]
-            except ValueError:  # NaN or a negative variance: never put on the wire
+            except Exception:  # NaN or a negative variance (ValueError), or a bug: never put on the wire
                 stats.unpublishable += 1
                 log.exception("output not published: %r", output)
                 continue

@@ -23,9 +23,19 @@ snapshot store (DESIGN principle 7). Because samples and queries go through the 
 ``state`` query answered by the worker comes after every sample that reached the daemon before it
 (a client can use one as a barrier). A Zenoh FIFO channel with a feeder thread was measured too: it
 costs the same CPU per sample and loses that order. Runs of
-inputs go through :meth:`Ingest.receive_many` (parse all, feed all, encode all). A full inbox
-blocks the callbacks, which, with BLOCK congestion control, slows the publishers instead of losing
-data. A bad payload or key becomes an ``input_rejected`` event; an unexpected error while handling
+inputs go through :meth:`Ingest.receive_many` (parse all, feed all, encode all).
+
+Overload is shed, explicitly: a callback never waits for room. A callback that waits stalls Zenoh's
+receive task, and once that lasts longer than the link lease (1 s) Zenoh closes the sensor's link:
+what was in flight is lost uncounted, the sensor's liveliness token goes and comes back (measured
+with the shipped configuration, learning on, 10 vehicles x 3 sensors x 100 Hz: 60,000 samples sent,
+16,891 estimated, the rest lost in Zenoh while the daemon's queue itself dropped nothing). So a
+sample that finds the queue full is shed: counted (``shed_samples`` in the health record), and
+reported about once a second per sensor as an ``alarm`` event with code ``overload`` and the count
+(evidence ``shed``); the ``seq`` gap it leaves is not counted as lost in transport. Commands,
+liveliness changes and queries have a reserve beyond the capacity, and are shed (counted) only past
+it. Every sample that reaches the daemon is thus estimated, rejected with a code, or shed with a
+count. A bad payload or key becomes an ``input_rejected`` event; an unexpected error while handling
 one message is logged and counted, and the worker carries on. Publishers are declared per output
 key of a known vehicle and released with it when it is idle.
 
@@ -38,6 +48,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import threading
 import time
 from collections.abc import Sequence
@@ -48,14 +59,22 @@ import zenoh
 
 from adaptnav.engine import Engine
 from adaptnav.io.mcap.recording import RecordingWriter, seconds_to_ns
-from adaptnav.io.statestore import FORMAT, VERSION, BackgroundWriter, SnapshotStore, config_digest, encode
+from adaptnav.io.statestore import (
+    FORMAT,
+    VERSION,
+    BackgroundWriter,
+    SeqReservations,
+    SnapshotStore,
+    config_digest,
+    encode,
+)
 from adaptnav.io.zenoh.config import LINK_LEASE_MS, open_session, router_settings
 from adaptnav.io.zenoh.health import HealthMonitor, health_line
 from adaptnav.io.zenoh.inbox import Inbox
-from adaptnav.io.zenoh.loss import SeqTracker
+from adaptnav.io.zenoh.loss import SeqTracker, seq_of
 from adaptnav.io.zenoh.partition import daemon_name, service_key, vehicle_chunks
 from adaptnav.io.zenoh.security import SecuritySettings, access_control, daemon_zenoh_id
-from adaptnav.types import Estimate, SensorSample
+from adaptnav.types import Code, Estimate, Event, EventType, SensorSample
 from adaptnav.wire.ingest import Ingest, Published
 from adaptnav.wire.keys import parse_topic, topic
 from adaptnav.wire.parse import parse_sample
@@ -66,8 +85,23 @@ if TYPE_CHECKING:  # rerun is imported only by who logs to it (it takes half a s
 log = logging.getLogger(__name__)
 
 _IDLE_POLL_S = 0.1
+_CONTROL_RESERVE = 1024
+"""Room beyond the queue's capacity for the items that are not sensor samples (commands, liveliness
+changes, queries): rare, and each one matters more than a sample."""
+_SHED_REPORT_S = 1.0
+"""At most one ``overload`` event per sensor this often."""
+_MAX_SHED_KEYS = 4096
 _MAX_MCAP_S = (2**63 - 1) / 1e9
 _NS = 1_000_000_000
+
+
+def _last_t(envelope: dict[str, Any], vehicle: str) -> float:
+    """The time of a vehicle's last estimate in a snapshot, if it can be read (else 0)."""
+    try:
+        t = envelope["engine"]["vehicles"][vehicle]["last_estimate"]["t"]
+    except (KeyError, TypeError, IndexError):
+        return 0.0
+    return t if type(t) is float and math.isfinite(t) else 0.0
 
 
 def _mcap_time_ns(t: float | None, fallback_ns: int) -> int:
@@ -108,9 +142,16 @@ class DaemonStats:
     errors: int = 0
     unroutable: int = 0
     """Outputs whose key Zenoh refused (an event of a vehicle whose name is not a valid key chunk)."""
-    snapshots: int = 0
+    shed_samples: int = 0
+    """Sensor samples shed because the queue was full (each reported in an ``overload`` event)."""
+    shed_other: int = 0
+    """Commands, liveliness changes and queries shed because the queue and its reserve were full."""
     resumed_vehicles: int = 0
     """Vehicles restored from the snapshot at start."""
+    rejected_vehicles: int = 0
+    """Vehicles of the snapshot that were damaged and started afresh (``snapshot_rejected``)."""
+    seq_reservation_failures: int = 0
+    """Batches whose estimate ``seq`` numbers could not be reserved on disk before they went out."""
 
 
 @dataclass(frozen=True)
@@ -176,6 +217,12 @@ class Daemon:
         self.seq = SeqTracker()
         self.last_health: dict[str, Any] | None = None
         self._inbox: Inbox[object] = Inbox(queue_size)
+        self._shed_lock = threading.Lock()
+        self._shed_report: dict[str, int] = {}
+        """Input key -> inputs shed since the last ``overload`` events (Zenoh threads add, the worker takes)."""
+        self._shed_excuse: dict[str, list[int]] = {}
+        """Sensor key -> ``seq`` of the samples shed, not yet handed to the seq trackers."""
+        self._next_shed_report = 0.0
         self._health = HealthMonitor(time.time_ns())
         self._session: zenoh.Session | None = None
         self._declared: list[Any] = []
@@ -187,6 +234,12 @@ class Daemon:
         self._next_snapshot = 0.0
         self._started_s = time.time()
         self._writer = None if options.snapshots is None else BackgroundWriter(options.snapshots)
+        self._seqs = None if options.snapshots is None else SeqReservations(
+            options.snapshots.directory, options.snapshots.path.name.removesuffix(".snapshot.json"))
+        self._startup_events: list[Published] = []
+        """Events of the start (vehicles of the snapshot that could not be resumed), published by the worker."""
+        self.final_snapshot_error: str | None = None
+        """Why the snapshot at :meth:`stop` could not be written, if it could not."""
         self.snapshot_pause_s = 0.0
         """How long the worker spent on the last snapshot (taking it and encoding it)."""
 
@@ -215,18 +268,18 @@ class Daemon:
         self._next_snapshot = now + self.options.snapshot_interval_s
         self._worker = threading.Thread(target=self._run_worker, name="adaptnav-worker", daemon=True)
         self._worker.start()
-        prefix, liveliness, put = self.prefix, session.liveliness(), self._inbox.put
+        prefix, liveliness = self.prefix, session.liveliness()
         commands = self.options.command_keys or tuple(f"{prefix}/{c}/command" for c in self.chunks)
         try:
             for chunk in self.chunks:
                 self._declared.append(session.declare_subscriber(f"{prefix}/{chunk}/sensor/*", self._on_input))
                 self._declared.append(liveliness.declare_subscriber(f"{prefix}/{chunk}/alive/*",
                                                                     self._on_liveliness, history=True))
-                self._declared.append(session.declare_queryable(f"{prefix}/{chunk}/state", put))
+                self._declared.append(session.declare_queryable(f"{prefix}/{chunk}/state", self._on_query))
             for key in commands:
                 self._declared.append(session.declare_subscriber(key, self._on_input))
             health = service_key(prefix, self.name, "health")
-            self._declared.append(session.declare_queryable(health, lambda q: put(_HealthQuery(q))))
+            self._declared.append(session.declare_queryable(health, lambda q: self._on_query(q, health=True)))
             self._health_publisher = session.declare_publisher(
                 health, encoding=zenoh.Encoding.APPLICATION_JSON, congestion_control=zenoh.CongestionControl.DROP)
             self._declared.append(liveliness.declare_token(service_key(prefix, self.name)))
@@ -251,6 +304,8 @@ class Daemon:
             if self._writer is not None:
                 self._writer.wait()
             self._snapshot(background=False)
+            if self._seqs is not None:  # every output is out: the next daemon goes on right after them
+                self._seqs.settle({name: v.seq for name, v in self.engine.vehicles.items()})
             if self.rerun is not None:
                 self.rerun.flush()
         finally:
@@ -261,15 +316,44 @@ class Daemon:
 
     # callbacks (Zenoh threads): stamp and enqueue, nothing else -----------------------------------
 
+    # (never waiting for room: a callback that waits longer than the link lease gets its link closed)
+
     def _on_input(self, sample: zenoh.Sample) -> None:
-        self._inbox.put(_Input(str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
+        key = str(sample.key_expr)
+        rest = key[len(self.prefix) + 1:].split("/")
+        is_sample = len(rest) == 3 and rest[1] == "sensor"
+        item = _Input(key, sample.payload.to_bytes(), time.time_ns())
+        if not self._inbox.offer(item, reserve=0 if is_sample else _CONTROL_RESERVE):
+            self._shed(key, seq_of(item.data) if is_sample else None, is_sample)
 
     def _on_liveliness(self, sample: zenoh.Sample) -> None:
-        self._inbox.put(_Liveliness(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT))
+        if not self._inbox.offer(_Liveliness(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT),
+                                 reserve=_CONTROL_RESERVE):
+            self._shed(None, None, False)
+
+    def _on_query(self, query: zenoh.Query, health: bool = False) -> None:
+        if not self._inbox.offer(_HealthQuery(query) if health else query, reserve=_CONTROL_RESERVE):
+            self._shed(None, None, False)
+            query.drop()  # the querier gets no reply now rather than a timeout
+
+    def _shed(self, key: str | None, seq: int | None, is_sample: bool) -> None:
+        """Count an input refused because the queue was full (any thread)."""
+        with self._shed_lock:
+            if is_sample:
+                self.stats.shed_samples += 1
+                if seq is not None and (key in self._shed_excuse or len(self._shed_excuse) < _MAX_SHED_KEYS):
+                    self._shed_excuse.setdefault(key, []).append(seq)  # type: ignore[arg-type]
+            else:
+                self.stats.shed_other += 1
+            if key is not None and (key in self._shed_report or len(self._shed_report) < _MAX_SHED_KEYS):
+                self._shed_report[key] = self._shed_report.get(key, 0) + 1
 
     # worker --------------------------------------------------------------------------------------
 
     def _run_worker(self) -> None:
+        if self._startup_events:
+            self._guarded(self._publish, self._startup_events)
+            self._startup_events = []
         while True:
             batch = self._inbox.take(self.options.batch_max, _IDLE_POLL_S)
             stop = False
@@ -310,19 +394,49 @@ class Daemon:
 
     def _handle_inputs(self, run: list[_Input]) -> None:
         self.stats.inputs += len(run)
+        if self._shed_excuse:
+            with self._shed_lock:
+                excused, self._shed_excuse = self._shed_excuse, {}
+            for key, seqs in excused.items():
+                self.seq.shed(key, seqs)
+                self.ingest.shed(key, seqs)
         results = self.ingest.receive_many([(i.key, i.data, i.receive_ns) for i in run])
+        if self._seqs is not None:
+            self._reserve_seqs(results)
         for item, published in zip(run, results, strict=True):
-            if "/sensor/" in item.key:
-                gap = self.seq.see(item.key, item.data)
-                if gap is not None:
-                    log.warning("%d samples lost on %s (seq %d to %d)", gap.lost, gap.key, gap.after, gap.before)
-            if self.rerun is not None and any(type(p.output) is Estimate for p in published):
-                self._log_sample(item)
-            self._publish(published)
-            if self.recorder is not None:
-                t = published[0].output.t if published else None
-                self.recorder.write(item.key, item.data, item.receive_ns, _mcap_time_ns(t, item.receive_ns))
-            self._health.processed(item.receive_ns, time.time_ns(), len(published))
+            try:
+                self._handle_result(item, published)
+            except Exception:  # one input's trouble (a recorder, a dashboard): the others still go out
+                self.stats.errors += 1
+                log.exception("error handling the outputs of an input on %s", item.key)
+
+    def _handle_result(self, item: _Input, published: list[Published]) -> None:
+        if "/sensor/" in item.key:
+            gap = self.seq.see(item.key, item.data)
+            if gap is not None:
+                log.warning("%d samples lost on %s (seq %d to %d%s)", gap.lost, gap.key, gap.after, gap.before,
+                            f", {gap.shed} more shed here" if gap.shed else "")
+        if self.rerun is not None and any(type(p.output) is Estimate for p in published):
+            self._log_sample(item)
+        self._publish(published)
+        if self.recorder is not None:
+            t = published[0].output.t if published else None
+            self.recorder.write(item.key, item.data, item.receive_ns, _mcap_time_ns(t, item.receive_ns))
+        self._health.processed(item.receive_ns, time.time_ns(), len(published))
+
+    def _reserve_seqs(self, results: list[list[Published]]) -> None:
+        """Before any of these estimates goes out: their ``seq`` numbers are reserved on disk, so that a
+        daemon killed now resumes above them."""
+        highest: dict[str, int] = {}
+        for published in results:
+            for p in published:
+                if type(p.output) is Estimate:
+                    e = p.output
+                    if e.seq > highest.get(e.vehicle, -1):
+                        highest[e.vehicle] = e.seq
+        assert self._seqs is not None
+        if highest and not self._seqs.cover(highest):
+            self.stats.seq_reservation_failures += 1
 
     def _log_sample(self, item: _Input) -> None:
         parts = parse_topic(item.key)
@@ -400,6 +514,9 @@ class Daemon:
         if self.recorder is not None:
             self.recorder.tick()
         self._release_idle(now)
+        if self._shed_report and now >= self._next_shed_report:
+            self._next_shed_report = now + _SHED_REPORT_S
+            self._report_shed()
         if self.options.health_interval_s is not None and now >= self._next_health:
             self._next_health = now + self.options.health_interval_s
             self._publish_health()
@@ -407,12 +524,28 @@ class Daemon:
             self._next_snapshot = now + self.options.snapshot_interval_s
             self._snapshot()
 
+    def _report_shed(self) -> None:
+        """One ``overload`` alarm per input key with inputs shed since the last report."""
+        with self._shed_lock:
+            report, self._shed_report = self._shed_report, {}
+        capacity = self._inbox.capacity
+        total = 0
+        for key, count in report.items():
+            total += count
+            what = "sample(s)" if "/sensor/" in key else "command(s)"
+            self._publish(self.ingest.overload(key, count, f"{count} {what} shed: the daemon's input queue was full "
+                                                           f"({capacity}), it cannot keep up with the input"))
+        log.warning("overloaded: %d inputs shed on %d keys in the last %.0f s (queue capacity %d)", total,
+                    len(report), _SHED_REPORT_S, capacity)
+
     def _release_idle(self, now: float) -> None:
         """Release idle vehicles and undeclare their publishers (checked about once a second)."""
         if now < self._next_idle_check:
             return
         self._next_idle_check = now + 1.0
         for _prefix, vehicle in self.ingest.release_idle(time.time_ns()):
+            if self._seqs is not None:
+                self._seqs.forget({vehicle})
             for kind in ("estimate", "params", "event"):
                 publisher = self._publishers.pop(topic(self.prefix, vehicle, kind), None)
                 if publisher is not None:
@@ -436,9 +569,14 @@ class Daemon:
             "queue_depth": len(self._inbox),
             "queue_max": inbox.max_depth,
             "queue_capacity": self._inbox.capacity,
-            "queue_blocked": inbox.blocked,
-            "queue_blocked_s": round(inbox.blocked_s, 3),
-            "snapshots": self.stats.snapshots,
+            "shed": self.stats.shed_samples + self.stats.shed_other,
+            "shed_samples": self.stats.shed_samples,
+            "snapshots": 0 if store is None else store.writes,
+            "snapshot_failures": 0 if store is None else store.failures,
+            "snapshot_error": None if store is None else store.last_error,
+            "resumed_vehicles": self.stats.resumed_vehicles,
+            "rejected_vehicles": self.stats.rejected_vehicles,
+            "seq_reservation_failures": self.stats.seq_reservation_failures,
             "snapshot_pause_ms": round(1e3 * self.snapshot_pause_s, 1),
             "snapshot_age_s": None if store is None or store.last_write_s is None
             else round(time.time() - store.last_write_s, 1),
@@ -473,32 +611,53 @@ class Daemon:
         data = encode(envelope)
         self.snapshot_pause_s = time.perf_counter() - started
         if background:
-            if self._writer.submit(data):
-                self.stats.snapshots += 1
-        elif store.write(data):
-            self.stats.snapshots += 1
+            self._writer.submit(data)  # counted by the store when (and if) it is written
+        elif not store.write(data):
+            self.final_snapshot_error = store.last_error or "not written"
 
     def _resume(self) -> None:
-        """Restore the engine from this daemon's snapshot, if there is one that fits."""
+        """Restore the engine from this daemon's snapshot, if there is one that fits; vehicles whose data
+        is damaged start afresh (logged, an event each), the others resume. Estimate ``seq`` numbers go
+        on above every one that may have been published (the reservations)."""
         store = self.options.snapshots
         envelope = None if store is None else store.load()
-        if envelope is None:
-            return
-        assert store is not None
+        if envelope is not None:
+            assert store is not None
+            self._restore(store, envelope)
+        if self._seqs is not None:
+            reserved = self._seqs.load()
+            for name, n in reserved.items():
+                v = self.engine.vehicles.get(name)
+                if v is not None:
+                    v.seq = max(v.seq, n)
+                else:
+                    self.engine.seq_floor[name] = max(self.engine.seq_floor.get(name, 0), n)
+
+    def _restore(self, store: SnapshotStore, envelope: dict[str, Any]) -> None:
         identity = self._identity()
         mismatch = [k for k, v in identity.items() if envelope.get(k) != v]
         if mismatch:
             store.reject(f"taken with another {', '.join(mismatch)}")
             return
-        try:  # on a scratch engine first: a snapshot that fails half-way leaves nothing behind
-            Engine(self.engine.config).restore(envelope["engine"])
-        except (ValueError, KeyError, TypeError, IndexError, AttributeError) as exc:
-            store.reject(f"does not restore ({type(exc).__name__}: {exc})")
+        try:  # (a snapshot that fails as a whole leaves the engine as it was)
+            dropped = self.engine.restore(envelope["engine"])
+        except Exception as exc:  # whatever a damaged file holds (RecursionError too)
+            store.reject(f"does not restore ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})")
             return
-        self.engine.restore(envelope["engine"])
+        if dropped:
+            store.set_aside()
+        for vehicle, reason in dropped.items():
+            log.warning("snapshot %s: vehicle %s not resumed (snapshot_rejected): %s; it starts from its priors",
+                        store.path, vehicle, reason)
+            event = Event(vehicle, _last_t(envelope, vehicle), EventType.STRUCTURE, None,
+                          f"its snapshot was not usable ({reason}): it starts from its priors", Code.SNAPSHOT_REJECTED)
+            self._startup_events += self.ingest.encode_for(self.prefix, vehicle, [event])
+        self.stats.rejected_vehicles = len(dropped)
         now_ns = time.time_ns()
         for vehicle in self.engine.vehicles:  # idle release counts from the restart
-            self.ingest._last_seen[self.prefix, vehicle] = now_ns
+            self.ingest.touch(self.prefix, vehicle, now_ns)
         self.stats.resumed_vehicles = len(self.engine.vehicles)
-        age = time.time() - float(envelope.get("written_unix", time.time()))
-        log.info("resumed %d vehicles from %s, written %.1f s ago", len(self.engine.vehicles), store.path, age)
+        written = envelope.get("written_unix")
+        age = time.time() - written if type(written) is float and math.isfinite(written) else math.nan
+        log.info("resumed %d vehicles from %s, written %.1f s ago%s", len(self.engine.vehicles), store.path, age,
+                 f"; {len(dropped)} damaged, started afresh" if dropped else "")

@@ -1,4 +1,4 @@
-"""The daemon's health summary: rates, latency, queue depth, rejections by code, losses.
+"""The daemon's health summary: rates, latency, queue depth, inputs shed, rejections by code, losses.
 
 The worker calls :meth:`HealthMonitor.processed` once per input with the time it was received
 (stamped on the Zenoh thread) and the time its outputs had been handed to Zenoh; every
@@ -77,5 +77,6 @@ def health_line(record: Mapping[str, Any]) -> str:
     rej = ", ".join(f"{code} {n}" for code, n in sorted(rejected.items())) or "none"
     return (f"health: {record['input_rate']:.0f} inputs/s, {record['output_rate']:.0f} outputs/s, {lat}, "
             f"queue {record.get('queue_depth', 0)} (max {record.get('queue_max', 0)}, "
-            f"blocked {record.get('queue_blocked', 0)}), vehicles {record.get('vehicles', 0)}, "
-            f"lost {record.get('lost_samples', 0)}, rejected: {rej}")
+            f"shed {record.get('shed', 0)}), vehicles {record.get('vehicles', 0)}, "
+            f"lost {record.get('lost_samples', 0)}, rejected: {rej}"
+            + (f", snapshot failures {record['snapshot_failures']}" if record.get("snapshot_failures") else ""))

@@ -3,10 +3,15 @@
 Zenoh callbacks and the daemon's feeder threads only stamp and :meth:`Inbox.put` (DESIGN
 principle 7); an item may stand for several messages (a feeder's batch), counted by its
 ``weight``. The worker :meth:`Inbox.take` s all that is waiting at once (up to a batch), so that
-the ingest can parse, feed and encode a batch in one go. A full inbox blocks the putting thread:
-with congestion control BLOCK this slows the publishers down instead of losing data
-(back-pressure), and memory stays bounded by ``capacity`` messages. Counters say how often that
-happened and how deep the queue got.
+the ingest can parse, feed and encode a batch in one go. Memory stays bounded by ``capacity``
+messages (plus a reserve the caller may grant to rare control items).
+
+Two ways in: :meth:`Inbox.put` waits while the inbox is full (back-pressure on the putting thread:
+for threads of the caller's own); :meth:`Inbox.offer` never waits and says whether the item went in,
+so that a full inbox sheds explicitly and counts it. A Zenoh callback must not wait: a callback
+blocked for longer than the link lease makes Zenoh close the link, and everything in flight on it is
+lost with no count at all (measured: 39,029 of 60,000 samples under a sustained overload). Counters
+say how deep the queue got, how often a put waited and how many items were shed.
 """
 
 from __future__ import annotations
@@ -31,6 +36,8 @@ class InboxStats:
     blocked_s: float = 0.0
     """Total time putting threads waited."""
     max_depth: int = 0
+    shed: int = 0
+    """Items :meth:`Inbox.offer` refused because the inbox was full (their weights)."""
 
 
 class Inbox(Generic[T]):
@@ -68,6 +75,22 @@ class Inbox(Generic[T]):
                 self.stats.max_depth = self._depth
             if len(self._items) == 1:
                 self._not_empty.notify()
+
+    def offer(self, item: T, weight: int = 1, reserve: int = 0) -> bool:
+        """Append ``item`` if there is room (``reserve`` more than the capacity for this item); never
+        waits. False, counted in ``stats.shed``, when the inbox is full."""
+        with self._lock:
+            if self._depth and self._depth + weight > self.capacity + reserve:
+                self.stats.shed += weight
+                return False
+            self._items.append((item, weight))
+            self._depth += weight
+            self.stats.put += weight
+            if self._depth > self.stats.max_depth:
+                self.stats.max_depth = self._depth
+            if len(self._items) == 1:
+                self._not_empty.notify()
+            return True
 
     def take(self, max_items: int, timeout: float) -> list[T]:
         """What is waiting, oldest first, up to ``max_items`` messages (at least one item); waits up to

@@ -63,6 +63,10 @@ class LoadResult:
     queue_max: int
     snapshot_pause_ms: float = 0.0
     """How long the worker spent on its last snapshot (taking and encoding it), when snapshots are on."""
+    shed: int = 0
+    """Samples the daemon(s) shed, counted, because the queue was full (part of ``lost``)."""
+    lost_in_transport: int = 0
+    """Samples the daemon(s) counted lost by seq gaps (part of ``lost``)."""
 
     @property
     def rate(self) -> float:
@@ -147,7 +151,8 @@ def run_load(vehicles: int, duration: float, daemons: int = 1, publishers: int =
             float(lat.max()) if lat.size else np.nan,
             (sum(r[0] for r in rss), sum(r.max() for r in rss), sum(r[-1] for r in rss)), track, cpu,
             max((h.get("queue_max", 0) for h in health), default=0),
-            max((h.get("snapshot_pause_ms", 0.0) for h in health), default=0.0))
+            max((h.get("snapshot_pause_ms", 0.0) for h in health), default=0.0),
+            sum(h.get("shed_samples", 0) for h in health), sum(h.get("lost_samples", 0) for h in health))
     finally:
         listener.close()
         for p in procs:
@@ -320,7 +325,8 @@ def _daemon_name() -> str:
 
 def _print_load(r: LoadResult) -> None:
     print(f"  {r.rate:7.0f}/s  {r.vehicles:3d} veh x {N_SENSORS} x 100 Hz, {r.daemons} daemon(s), {r.duration:.0f} s: "
-          f"sent {r.sent}, lost {r.lost}, latency p50 {r.p50_ms:.2f} ms p99 {r.p99_ms:.2f} ms max {r.max_ms:.1f} ms, "
+          f"sent {r.sent}, lost {r.lost} ({r.shed} shed with a count, {r.lost_in_transport} seq gaps), "
+          f"latency p50 {r.p50_ms:.2f} ms p99 {r.p99_ms:.2f} ms max {r.max_ms:.1f} ms, "
           f"daemon CPU {r.cpu:.2f} core ({1e6 * r.cpu / r.rate:.0f} µs per sample), RSS "
           f"{'/'.join(f'{x:.0f}' for x in r.rss_track)} MB at 0/25/50/75/100 % of the run, queue max {r.queue_max}"
           f"  {'holds' if r.holds else 'does NOT hold'}", flush=True)
