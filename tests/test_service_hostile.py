@@ -330,6 +330,7 @@ def test_a_snapshot_that_cannot_be_written_is_counted_and_the_exit_code_says_so(
         code = proc.wait(timeout=20)
     assert health["snapshots"] == 0 and health["snapshot_age_s"] is None  # (before: snapshots 2, age null)
     assert health["snapshot_failures"] >= 2 and health["snapshot_error"]
+    assert health["seq_reservation_failures"] >= 1  # the seq numbers could not be reserved either: said too
     assert code == 1  # (before: 0, silently)
 
 

@@ -199,11 +199,11 @@ class SeqReservations:
         """Make sure every ``seq`` up to ``highest[vehicle]`` is reserved (writing the file when it is
         not yet); False if the file could not be written (logged once, counted)."""
         short = {v: n for v, n in highest.items() if n > self.reserved.get(v, -1)}
-        if not short:
+        if not short and self.last_error is None:
             return True
         for vehicle, n in short.items():
             self.reserved[vehicle] = n + self.block
-        return self._write()
+        return self._write()  # (after a failure, tried again with every batch until it is written)
 
     def settle(self, exact: dict[str, int]) -> bool:
         """At a clean stop: the numbers actually used (the next daemon goes on right after them)."""
