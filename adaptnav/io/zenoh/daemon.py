@@ -19,7 +19,7 @@ Zenoh runs callbacks of different subscribers concurrently on several threads, s
 only stamp the receive time and put into ONE bounded :class:`~adaptnav.io.zenoh.inbox.Inbox`
 (no parsing, no estimation on Zenoh's threads); ONE worker thread takes everything waiting at once
 and is the only code that touches the ingest and its engine, the Rerun logger, the recorder and the
-snapshot store (DESIGN principle 7). Because samples and queries go through the same queue, a
+snapshot store (docs/design.md, principle 7). Because samples and queries go through the same queue, a
 ``state`` query answered by the worker comes after every sample that reached the daemon before it
 (a client can use one as a barrier). A Zenoh FIFO channel with a feeder thread was measured too: it
 costs the same CPU per sample and loses that order. Runs of
@@ -68,12 +68,13 @@ from adaptnav.io.statestore import (
     config_digest,
     encode,
 )
+from adaptnav.io.zenoh.acl import access_control
 from adaptnav.io.zenoh.config import LINK_LEASE_MS, open_session, router_settings
 from adaptnav.io.zenoh.health import HealthMonitor, health_line
 from adaptnav.io.zenoh.inbox import Inbox
 from adaptnav.io.zenoh.loss import SeqTracker, seq_of
 from adaptnav.io.zenoh.partition import daemon_name, service_key, vehicle_chunks
-from adaptnav.io.zenoh.security import SecuritySettings, access_control, daemon_zenoh_id
+from adaptnav.io.zenoh.security import SecuritySettings, daemon_zenoh_id
 from adaptnav.types import Code, Estimate, Event, EventType, SensorSample
 from adaptnav.wire.ingest import Ingest, Published
 from adaptnav.wire.keys import parse_topic, topic
