@@ -208,14 +208,15 @@ def _figures(t: np.ndarray, err: np.ndarray, var: np.ndarray, start: float) -> t
     """(MSE, calibration score with its SEs from the effectively independent samples) after ``start``."""
     keep = t >= start
     e, v = err[keep], var[keep]
-    if e.size == 0:
+    if e.size == 0 or not np.isfinite(e).all():
         return math.inf, None
-    if not (np.isfinite(e).all() and np.isfinite(v).all() and (v > 0.0).all()):
-        return math.inf, None
+    mse = float(np.mean(e * e))
+    if not (np.isfinite(v).all() and (v > 0.0).all()):
+        return mse, None  # an unbounded (dead-reckoning) or broken variance: not calibrated
     acc = ScoreAccumulator()
     for piece in pieces(np.ones(t[keep].size, dtype=bool)):
         acc.add(t[keep][piece], e[piece], v[piece])
-    return float(np.mean(e * e)), acc.score()
+    return mse, acc.score()
 
 
 @dataclass

@@ -12,7 +12,9 @@ defaults are the truth no more often than chance:
   gamma log-uniform over 1e-4 - 1e-1 1/s and a visibility 2 B2 / (gamma sigma2) (its spectrum at zero
   frequency against the white level) log-uniform over 1e-1 - 1e3; **none** in the others.
 * **motion**: per axis, C2 = 100 x 10^[-2, 2] m^2/s^2 and beta = 1e-3 x 10^[-2, 2] 1/s, drawn
-  independently for every axis.
+  independently for every axis; the initial position and velocity drawn with SDs of 1 km and 10 m/s,
+  unknown to every contender (the ideal filter too: diffuse priors, as the book's unbiasedness
+  conditions (3.2) have them).
 * **axes that differ**: with probability 0.3, each sensor's white level differs between the axes by a
   factor 10^[-1, 1] (the simulator keeps one set of parameters per vehicle: each axis is simulated as a
   one-axis vehicle and the samples of equal sensor and time are joined, as ``bench tuning`` does).
@@ -124,7 +126,8 @@ class Stream:
                 entry["faults"] = [dict(f) for f in s.faults]
                 sensors.append(entry)
             vehicles.append({"name": name, "axes": ["x"],
-                             "motion": {"C2": self.C2[a], "beta": self.beta[a], "var_c0": 1e6, "var_c1": 100.0},
+                             "motion": {"C2": self.C2[a], "beta": self.beta[a]},
+                             "truth": {"c0_std": 1000.0, "c1_std": 10.0},
                              "sensors": sensors})
         return Scenario.model_validate({"name": f"family_{self.seed}", "description": self.describe(),
                                         "duration": self.duration, "seed": self.seed, "vehicles": vehicles})
