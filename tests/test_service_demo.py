@@ -75,7 +75,8 @@ def test_demo_estimates_every_sample_and_writes_the_recording(
     # the daemon asked the engine for innovations: the dashboards plot them, one per estimate drawn
     innovations = sum(len(rows.get(f"/aircraft/along/innovation/{s}", [])) for s in ("radio", "doppler"))
     assert len(estimates) - 5 <= innovations <= len(estimates)
-    assert [b.application_id for b in RrdReader(args.rrd).blueprints()] == ["adaptnav"]
+    # (sent again whenever a new parameter kind gets a line to draw: every one is adaptnav's)
+    assert {b.application_id for b in RrdReader(args.rrd).blueprints()} == {"adaptnav"}
 
 
 def test_demo_refuses_bad_arguments(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -524,10 +524,11 @@ class AutoTuner(Tuner):
     def _fit_axis(self, data: list, a: int, select: bool) -> tuple[FitResult, bool]:
         """One axis; returns the fit and whether its motion is learned. Whenever the data behind the
         statistics have doubled, the slow components are chosen again (stepwise,
-        :func:`~adaptnav.tuning.fitting.select_structure`), jointly with the motion. The motion's level
-        then stays at the value in use unless the cross-spectra of independent channels demand a change
-        (:func:`~adaptnav.tuning.fitting.motion_supported`): one channel cannot tell its slow error from
-        the signal (§12.2)."""
+        :func:`~adaptnav.tuning.fitting.select_structure`), the motion held at the value in use (chosen
+        jointly with the motion, the tide gauge of tests/test_tuning_auto.py lost 10 % against its fixed
+        priors). The motion's level then stays at the value in use unless the likelihood ratio with every
+        channel's slow component free demands a change (:func:`~adaptnav.tuning.fitting.motion_supported`):
+        one channel cannot tell its slow error from the signal (§12.2)."""
         warm = self._start_point(a)
         prior = partial(self._prior, a=a)
         params = self.params
@@ -542,13 +543,11 @@ class AutoTuner(Tuner):
             return (held, 1e-3) if k == key else prior(k)
 
         held_fit = None
-        chosen = None
         if select:
-            # the slow components are chosen with the motion free: tested jointly, a channel's slow error
-            # (in its auto-spectrum alone) and the motion (in the cross-spectra too) are told apart
-            chosen, slow = select_structure(data, self.structure[a], self._configured_slow(a), prior, warm)
+            start = {**warm, key: held}
+            held_fit, slow = select_structure(data, self.structure[a], self._configured_slow(a), pinned, start)
             self.structure[a] = sorted(slow)
-        free = chosen if chosen is not None else fit_structure(data, self.structure[a], prior, warm)
+        free = fit_structure(data, self.structure[a], prior, _theta(held_fit) if held_fit is not None else warm)
         st = self.settings
         change = abs(float(free.theta[free.layout.index(*key)]) - held)
         if change <= max(st.z_retune * free.se(*key), math.log1p(st.min_change)):
