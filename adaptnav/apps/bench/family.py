@@ -44,7 +44,7 @@ from adaptnav.apps.bench.family_streams import TRAINING_SEEDS, Stream, draw_stre
 from adaptnav.apps.bench.harness import PerVehicle
 from adaptnav.apps.bench.peers import PEERS
 from adaptnav.apps.bench.peers.ideal import ScheduledReference, known_schedules
-from adaptnav.apps.bench.tuning_axes import JOINED
+from adaptnav.apps.bench.tuning_axes import JOINED, paired_errors
 from adaptnav.config import ADAPTIVE_ROLES, EngineConfig, VehicleConfig, with_adaptive_roles
 from adaptnav.engine import Engine
 from adaptnav.evaluation.scoring import Score, ScoreAccumulator, pieces, verdict
@@ -170,16 +170,6 @@ class StreamScore:
         return self.calibration is not None and verdict(self.calibration) != "OFF"
 
 
-def _errors(estimates: Sequence[Estimate], t_ns: np.ndarray, truth: np.ndarray, axis: int | None
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    t = np.array([e.t for e in estimates])
-    i = np.clip(np.searchsorted(t_ns, np.rint(t * NS).astype(np.int64)), 0, t_ns.size - 1)
-    pos = np.array([e.position for e in estimates], dtype=float)
-    var = np.array([e.var_position for e in estimates], dtype=float)
-    ref = truth[i] if axis is None else truth[i][:, axis:axis + 1]
-    return t, pos - ref, var
-
-
 def _run(feeder: object, inputs: Sequence[Input],
          reports: list[ParamReport] | None = None) -> dict[str, list[Estimate]]:
     out: dict[str, list[Estimate]] = {}
@@ -276,7 +266,7 @@ def run_stream(stream: Stream, builds: dict[str, Build]) -> StreamResult:
 
     ideal = _run(PerVehicle({v: ScheduledReference(config, v, dict(p.sim.vehicles[v].kinds), 1, schedules[v])
                              for v in stream.axis_names()}), p.per_axis)
-    parts = [_errors(ideal.get(v, []), p.truth_t_ns, p.truth, a) for a, v in enumerate(stream.axis_names())]
+    parts = [paired_errors(ideal.get(v, []), p.truth_t_ns, p.truth, a) for a, v in enumerate(stream.axis_names())]
     t = parts[0][0]
     mse_ideal, calibration = _figures(t, np.concatenate([x[1] for x in parts], axis=1),
                                       np.concatenate([x[2] for x in parts], axis=1), start)
@@ -290,7 +280,7 @@ def run_stream(stream: Stream, builds: dict[str, Build]) -> StreamResult:
         if not estimates:
             scores[name] = StreamScore(0.0, None, seconds)
             continue
-        mse, calibration = _figures(*_errors(estimates, p.truth_t_ns, p.truth, None), start)
+        mse, calibration = _figures(*paired_errors(estimates, p.truth_t_ns, p.truth, None), start)
         eff = mse_ideal / mse if mse > 0.0 and math.isfinite(mse) else 0.0
         scores[name] = StreamScore(eff, calibration, seconds)
         if name == "default":

@@ -68,8 +68,10 @@ class AxisScores:
     inside: dict[str, list[float]] = field(default_factory=dict)
 
 
-def _errors(estimates: list[Estimate], t_ns: np.ndarray, truth: np.ndarray, axis: int | None
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def paired_errors(estimates: Sequence[Estimate], t_ns: np.ndarray, truth: np.ndarray, axis: int | None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(times, position errors, predicted variances) of ``estimates`` against the truth at ``t_ns``: all
+    axes of a joined vehicle (``axis`` None), or one one-axis vehicle's against truth column ``axis``."""
     t = np.array([e.t for e in estimates])
     i = np.clip(np.searchsorted(t_ns, np.rint(t * NS).astype(np.int64)), 0, t_ns.size - 1)
     pos = np.array([e.position for e in estimates], dtype=float)
@@ -102,7 +104,7 @@ def run_joined(scenario: Scenario, axes: Sequence[str], seeds: Sequence[int], fe
                 for o in ref.feed(m.vehicle, m.sensor, m.payload):
                     if type(o) is Estimate:
                         per_axis[list(axes).index(m.vehicle)].append(o)
-        parts = [_errors(per_axis[a], run.truth_t_ns, run.truth, a) for a in range(len(axes))]
+        parts = [paired_errors(per_axis[a], run.truth_t_ns, run.truth, a) for a in range(len(axes))]
         t = parts[0][0]
         err = np.concatenate([p[1] for p in parts], axis=1)
         var = np.concatenate([p[2] for p in parts], axis=1)
@@ -117,7 +119,7 @@ def run_joined(scenario: Scenario, axes: Sequence[str], seeds: Sequence[int], fe
             finish = getattr(f, "finish", None)
             if finish is not None:
                 ests += [o for o in finish() if type(o) is Estimate]
-            t, err, var = _errors(ests, run.truth_t_ns, run.truth, None)
+            t, err, var = paired_errors(ests, run.truth_t_ns, run.truth, None)
             _score(scores, name, t, err, var, learning)
     return scores
 
