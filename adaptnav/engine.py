@@ -155,12 +155,7 @@ class Engine:
         sensors, its ``seq`` going on."""
         fresh = self.vehicles[v.name] = Vehicle(v.name, self.config, v.n_axes)
         fresh.seq = v.seq
-        fresh.presence.announced.update(v.presence.announced)
-        fresh.presence.announced_alive.update(v.presence.announced_alive)
-        for name, track in v.presence.tracks.items():
-            fresh.presence.announced[name] = track.commanded_on
-            if track.alive is not None:
-                fresh.presence.announced_alive[name] = track.alive
+        fresh.inherit_announcements(v)
         return fresh
 
     def _aggregate_late(self, vehicle: str, sensor: str, outputs: list[Output]) -> list[Output]:

@@ -96,6 +96,17 @@ class Vehicle:
         False if it changes nothing."""
         return self.presence.announce(sensor, on, alive)
 
+    def inherit_announcements(self, previous: Vehicle) -> None:
+        """What was commanded and announced of ``previous``'s sensors, joined or not, kept for when they
+        join this vehicle (a vehicle started afresh in ``previous``'s place)."""
+        mine, theirs = self.presence, previous.presence
+        mine.announced.update(theirs.announced)
+        mine.announced_alive.update(theirs.announced_alive)
+        for name, track in theirs.tracks.items():
+            mine.announced[name] = track.commanded_on
+            if track.alive is not None:
+                mine.announced_alive[name] = track.alive
+
     def switch(self, sensor: str, on: bool | None = None, alive: bool | None = None) -> bool:
         """A command (``on``: ``sensor_on`` / ``sensor_off``) or a liveliness change (``alive``) of a
         sensor that has joined; False if it changes nothing."""
