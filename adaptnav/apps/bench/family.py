@@ -41,25 +41,22 @@ from functools import partial
 import numpy as np
 
 from adaptnav.apps.bench.family_streams import TRAINING_SEEDS, Stream, draw_stream
-from adaptnav.apps.bench.harness import PerVehicle
+from adaptnav.apps.bench.harness import Input, PerVehicle, run_contender
 from adaptnav.apps.bench.peers import PEERS
 from adaptnav.apps.bench.peers.ideal import ScheduledReference, known_schedules
 from adaptnav.apps.bench.tuning_axes import JOINED, paired_errors
+from adaptnav.apps.bench.tuning_runs import Published, RecordingEngine
 from adaptnav.config import ADAPTIVE_ROLES, EngineConfig, VehicleConfig, with_adaptive_roles
 from adaptnav.engine import Engine
 from adaptnav.evaluation.scoring import Score, ScoreAccumulator, pieces, verdict
 from adaptnav.models.params import DEFAULT_SIGMA2, SensorParams
 from adaptnav.sim import Simulation, simulate
 from adaptnav.sim.timeline import NS
-from adaptnav.types import Command, Estimate, Output, ParamReport, SensorSample
+from adaptnav.types import ParamReport, SensorSample
 
 EXCLUDED_SHARE = 0.1
 """The first share of each run is left out of every figure (the start from no knowledge)."""
 ONLINE_PEERS = ("sage_husa", "vbakf", "sage_husa_ts", "vbakf_ts")
-
-Input = tuple[float, bool, str, str | None, SensorSample | Command]
-"""(time, is a sample, vehicle, sensor, payload)."""
-
 
 # ---------------------------------------------------------------- the stream's inputs
 
@@ -83,24 +80,25 @@ def prepare(stream: Stream) -> Prepared:
     axes = stream.axis_names()
     runs = [sim.vehicles[a] for a in axes]
     kinds = dict(runs[0].kinds)
-    joined: list[Input] = []
+    joined: list[tuple[float, Input]] = []
     for sensor, kind in kinds.items():
         outs = [r.sensors[sensor] for r in runs]
         t_ns = outs[0].t_ns
         values = np.stack([o.value[:, 0] for o in outs], axis=1)
         for k in range(t_ns.size):
             t = t_ns[k] / NS
-            joined.append((t, True, JOINED, sensor, SensorSample(t, kind, tuple(values[k].tolist()))))
+            joined.append((t, (True, JOINED, sensor, SensorSample(t, kind, tuple(values[k].tolist())))))
     per_axis: list[Input] = []
     for m in sim.messages():
         if m.topic_kind == "truth":
             continue
-        per_axis.append((m.t, m.topic_kind == "sensor", m.vehicle, m.sensor, m.payload))
+        per_axis.append((m.topic_kind == "sensor", m.vehicle, m.sensor, m.payload))
         if m.topic_kind == "command" and m.vehicle == axes[0]:
-            joined.append((m.t, False, JOINED, None, m.payload))
-    joined.sort(key=lambda x: (x[0], x[1], x[3] or ""))
+            joined.append((m.t, (False, JOINED, None, m.payload)))
+    # in time order, at equal times commands before samples, samples by sensor (as the simulator orders them)
+    joined.sort(key=lambda x: (x[0], x[1][0], x[1][2] or ""))
     truth = np.stack([r.truth.position[:, 0] for r in runs], axis=1)
-    return Prepared(stream, sim, joined, per_axis, kinds, runs[0].truth.t_ns, truth)
+    return Prepared(stream, sim, [x for _, x in joined], per_axis, kinds, runs[0].truth.t_ns, truth)
 
 
 # ---------------------------------------------------------------- contenders
@@ -132,7 +130,7 @@ def contenders(offline: bool) -> dict[str, Build]:
 
     other = "gate" if ADAPTIVE_ROLES["structure"] == "fdi" else "fdi"
     out: dict[str, Build] = {
-        "default": lambda p: Engine(with_adaptive_roles()),
+        "default": lambda p: RecordingEngine(with_adaptive_roles(), Published()),
         "fixed": lambda p: Engine(with_adaptive_roles(EngineConfig(tuning="fixed"))),
         other: lambda p: Engine(with_adaptive_roles(EngineConfig(structure=other))),
         "sage_husa": _peer("sage_husa", default_config),
@@ -168,30 +166,6 @@ class StreamScore:
     def calibrated(self) -> bool:
         """Not OFF: NEES and coverage inside their bands or within 2 SE of them."""
         return self.calibration is not None and verdict(self.calibration) != "OFF"
-
-
-def _run(feeder: object, inputs: Sequence[Input],
-         reports: list[ParamReport] | None = None) -> dict[str, list[Estimate]]:
-    out: dict[str, list[Estimate]] = {}
-    feed = feeder.feed  # type: ignore[attr-defined]
-    command = getattr(feeder, "command", None)
-
-    def take(outputs: list[Output]) -> None:
-        for o in outputs:
-            if type(o) is Estimate:
-                out.setdefault(o.vehicle, []).append(o)
-            elif reports is not None and type(o) is ParamReport:
-                reports.append(o)
-
-    for _, is_sample, vehicle, sensor, payload in inputs:
-        if is_sample:
-            take(feed(vehicle, sensor, payload))
-        elif command is not None:
-            take(command(vehicle, payload))
-    finish = getattr(feeder, "finish", None)
-    if finish is not None:
-        take(finish())
-    return out
 
 
 def _figures(t: np.ndarray, err: np.ndarray, var: np.ndarray, start: float) -> tuple[float, Score | None]:
@@ -264,8 +238,9 @@ def run_stream(stream: Stream, builds: dict[str, Build]) -> StreamResult:
     schedules = known_schedules(p.sim)
     config = p.sim.engine_config()
 
-    ideal = _run(PerVehicle({v: ScheduledReference(config, v, dict(p.sim.vehicles[v].kinds), 1, schedules[v])
-                             for v in stream.axis_names()}), p.per_axis)
+    reference = PerVehicle({v: ScheduledReference(config, v, dict(p.sim.vehicles[v].kinds), 1, schedules[v])
+                            for v in stream.axis_names()})
+    ideal, _ = run_contender(reference, p.per_axis)
     parts = [paired_errors(ideal.get(v, []), p.truth_t_ns, p.truth, a) for a, v in enumerate(stream.axis_names())]
     t = parts[0][0]
     mse_ideal, calibration = _figures(t, np.concatenate([x[1] for x in parts], axis=1),
@@ -274,8 +249,8 @@ def run_stream(stream: Stream, builds: dict[str, Build]) -> StreamResult:
     result = StreamResult(stream, scores, p.sim.n_samples)
     for name, build in builds.items():
         began = time.perf_counter()
-        reports: list[ParamReport] = []
-        estimates = _run(build(p), p.joined, reports if name == "default" else None).get(JOINED, [])
+        feeder = build(p)
+        estimates = run_contender(feeder, p.joined)[0].get(JOINED, [])
         seconds = time.perf_counter() - began
         if not estimates:
             scores[name] = StreamScore(0.0, None, seconds)
@@ -284,7 +259,7 @@ def run_stream(stream: Stream, builds: dict[str, Build]) -> StreamResult:
         eff = mse_ideal / mse if mse > 0.0 and math.isfinite(mse) else 0.0
         scores[name] = StreamScore(eff, calibration, seconds)
         if name == "default":
-            result.params = _parameter_checks(p, reports)
+            result.params = _parameter_checks(p, feeder.store.reports)  # type: ignore[attr-defined]
     return result
 
 
@@ -366,17 +341,14 @@ def _stream(seed: int, offline: bool) -> StreamResult:
     return run_stream(draw_stream(seed), contenders(offline))
 
 
-class _Serial:
-    """The executor interface in this process."""
-
-    def __enter__(self) -> _Serial:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        return None
-
-    def map(self, fn: Callable[[int], StreamResult], items: Sequence[int]) -> Iterator[StreamResult]:
-        return map(fn, items)
+def _results(seeds: Sequence[int], jobs: int, offline: bool) -> Iterator[StreamResult]:
+    """The streams' results in seed order, from ``jobs`` processes (this one when 1)."""
+    one = partial(_stream, offline=offline)
+    if jobs <= 1:
+        yield from map(one, seeds)
+        return
+    with ProcessPoolExecutor(jobs) as pool:
+        yield from pool.map(one, seeds)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -390,10 +362,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"{'seed':>6s} {'stream':44s} " + " ".join(f"{x[:6]:>6s}" for x in names) + "  NEES  cover")
     jobs = max(1, int(getattr(args, "jobs", None) or 1))
     results = []
-    with ProcessPoolExecutor(jobs) if jobs > 1 else _Serial() as pool:
-        for r in pool.map(partial(_stream, offline=bool(getattr(args, "offline", False))), seeds(split, first, n)):
-            results.append(r)
-            print(stream_row(r, names), flush=True)
+    for r in _results(seeds(split, first, n), jobs, bool(getattr(args, "offline", False))):
+        results.append(r)
+        print(stream_row(r, names), flush=True)
     print()
     print(summary(results, names))
     sys.stdout.flush()

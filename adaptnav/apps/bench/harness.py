@@ -203,15 +203,16 @@ class BenchmarkResult:
 # ---------------------------------------------------------------- running
 
 
-_Input = tuple[bool, str, str | None, SensorSample | Command]
+Input = tuple[bool, str, str | None, SensorSample | Command]
+"""(is a sample, vehicle, sensor, payload), in time order."""
 
 
-def _inputs(sim: Simulation) -> list[_Input]:
+def _inputs(sim: Simulation) -> list[Input]:
     return [(m.topic_kind == "sensor", m.vehicle, m.sensor, m.payload)
             for m in sim.messages() if m.topic_kind != "truth"]
 
 
-def _run_contender(feeder: Feeder, inputs: Sequence[_Input]) -> tuple[dict[str, list[Estimate]], list[Event]]:
+def run_contender(feeder: Feeder, inputs: Sequence[Input]) -> tuple[dict[str, list[Estimate]], list[Event]]:
     estimates: dict[str, list[Estimate]] = {}
     events: list[Event] = []
     feed = feeder.feed
@@ -355,7 +356,7 @@ def run_benchmark(
             result.samples += sim.n_samples
             for c in contenders:
                 started = time.perf_counter()
-                estimates, events = _run_contender(c.build(setup), inputs)
+                estimates, events = run_contender(c.build(setup), inputs)
                 result.wall_s[c.name] += time.perf_counter() - started
                 result.events[c.name, seed] = events
                 for vehicle, ests in estimates.items():

@@ -68,13 +68,7 @@ class Inbox(Generic[T]):
                 while self._depth and self._depth + weight > self.capacity:
                     self._not_full.wait()
                 self.stats.blocked_s += time.monotonic() - started
-            self._items.append((item, weight))
-            self._depth += weight
-            self.stats.put += weight
-            if self._depth > self.stats.max_depth:
-                self.stats.max_depth = self._depth
-            if len(self._items) == 1:
-                self._not_empty.notify()
+            self._append(item, weight)
 
     def offer(self, item: T, weight: int = 1, reserve: int = 0) -> bool:
         """Append ``item`` if there is room (``reserve`` more than the capacity for this item); never
@@ -83,14 +77,18 @@ class Inbox(Generic[T]):
             if self._depth and self._depth + weight > self.capacity + reserve:
                 self.stats.shed += weight
                 return False
-            self._items.append((item, weight))
-            self._depth += weight
-            self.stats.put += weight
-            if self._depth > self.stats.max_depth:
-                self.stats.max_depth = self._depth
-            if len(self._items) == 1:
-                self._not_empty.notify()
+            self._append(item, weight)
             return True
+
+    def _append(self, item: T, weight: int) -> None:
+        """Append under the lock, count it, and wake the taker of an empty inbox."""
+        self._items.append((item, weight))
+        self._depth += weight
+        self.stats.put += weight
+        if self._depth > self.stats.max_depth:
+            self.stats.max_depth = self._depth
+        if len(self._items) == 1:
+            self._not_empty.notify()
 
     def take(self, max_items: int, timeout: float) -> list[T]:
         """What is waiting, oldest first, up to ``max_items`` messages (at least one item); waits up to
