@@ -14,18 +14,17 @@ matter for the accuracy indication:
 :func:`parameters` lists them for one axis's model with the derivatives of (F, Qc, P0, sigma2), by
 central differences of :func:`~adaptnav.models.assembly.assemble` (exact for the intensities, which
 enter linearly). :class:`StepDerivatives` gives the exact (Van Loan) discretisation of a step and its
-derivatives, cached per step length.
+derivatives, each step length computed once.
 """
 
 from __future__ import annotations
 
-from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from adaptnav.filters.discretize import van_loan
+from adaptnav.filters.discretize import StepTable, van_loan
 from adaptnav.models.assembly import assemble
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.models.state import MOTION
@@ -132,8 +131,14 @@ def parameters(model: StateSpaceModel, motion: MotionParams, sensors: Mapping[st
     return out
 
 
+DerivedStep = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+"""(Phi, Qd, dPhi of the rates (r, n, n), dQd of all parameters (p, n, n)) of one step."""
+
+
 class StepDerivatives:
-    """Phi, Qd of a step and their derivatives in each parameter, per step length (ns-keyed cache).
+    """Phi, Qd of a step and their derivatives in each parameter, per step length, through a
+    :class:`~adaptnav.filters.discretize.StepTable` (each exponential computed once; a length not seen
+    before is composed of tabulated ones by the product rule of the semigroup law).
 
     For an intensity, Phi does not depend on it and Qd is linear in Qc: dQd = Qd(F, dQc). For a rate,
     both follow from central differences of the exact step."""
@@ -142,16 +147,14 @@ class StepDerivatives:
         self.F, self.Qc = model.F, model.Qc
         self.params = tuple(params)
         self.rates = np.array([i for i, p in enumerate(self.params) if not p.intensity], dtype=int)
-        self._size = size
-        self._cache: OrderedDict[int, tuple[np.ndarray, ...]] = OrderedDict()
+        self._table: StepTable[DerivedStep, tuple[np.ndarray, ...]] = StepTable(
+            self._exact, self._compose, self._finish, size)
 
-    def step(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(Phi, Phi^T, Qd, dPhi of the rates (r, n, n), dQd of all parameters (p, n, n), and
-        (Phi kron Phi)^T, which maps vec(D) to vec(Phi D Phi'))."""
-        key = round(dt * 1e9)
-        hit = self._cache.get(key)
-        if hit is not None:
-            return hit
+    def step(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(Phi, Phi^T, Qd, dPhi of the rates (r, n, n), dQd of all parameters (p, n, n))."""
+        return self._table.get(round(dt * 1e9))
+
+    def _exact(self, key: int) -> DerivedStep:
         dt = key * 1e-9
         n = self.F.shape[0]
         Phi, Qd = van_loan(self.F, self.Qc, dt)
@@ -168,8 +171,21 @@ class StepDerivatives:
             dPhi[k] = (Phi_hi - Phi_lo) / (2.0 * h)
             dQd[j] = (Qd_hi - Qd_lo) / (2.0 * h)
             k += 1
-        hit = (Phi, np.ascontiguousarray(Phi.T), Qd, dPhi, dQd, np.ascontiguousarray(np.kron(Phi, Phi).T))
-        self._cache[key] = hit
-        if len(self._cache) > self._size:
-            self._cache.popitem(last=False)
-        return hit
+        return Phi, Qd, dPhi, dQd
+
+    def _compose(self, first: DerivedStep, second: DerivedStep) -> DerivedStep:
+        """``first`` then ``second`` by the product rule: Phi = Phi2 Phi1, dPhi = dPhi2 Phi1 + Phi2 dPhi1,
+        Qd = Phi2 Qd1 Phi2' + Qd2 and dQd = Phi2 dQd1 Phi2' + dQd2 (+ dPhi2 Qd1 Phi2' + its transpose
+        for a rate)."""
+        Phi1, Qd1, dPhi1, dQd1 = first
+        Phi2, Qd2, dPhi2, dQd2 = second
+        dQd = Phi2 @ dQd1 @ Phi2.T + dQd2
+        if len(self.rates):
+            cross = dPhi2 @ (Qd1 @ Phi2.T)
+            dQd[self.rates] += cross + cross.transpose(0, 2, 1)
+        return Phi2 @ Phi1, Phi2 @ Qd1 @ Phi2.T + Qd2, dPhi2 @ Phi1 + Phi2 @ dPhi1, dQd
+
+    @staticmethod
+    def _finish(step: DerivedStep) -> tuple[np.ndarray, ...]:
+        Phi, Qd, dPhi, dQd = step
+        return Phi, np.ascontiguousarray(Phi.T), 0.5 * (Qd + Qd.T), dPhi, dQd

@@ -155,12 +155,11 @@ class GroupShadow:
         dt = t - self.t
         if dt <= 0.0:
             return
-        Phi, PhiT, Qd, dPhi, dQd, kron = self.steps.step(dt)
+        Phi, PhiT, Qd, dPhi, dQd = self.steps.step(dt)
         P = self.P
-        n = P.shape[0]
         self._pending = (Phi, PhiT, Qd)
-        # Phi D Phi' for every D at once: vec(Phi D Phi') = (Phi kron Phi) vec(D)
-        D = (self.D.reshape(-1, n * n) @ kron).reshape(self.D.shape) + dQd
+        # Phi D Phi' for every D at once (a stack of matrix products)
+        D = Phi @ self.D @ PhiT + dQd
         if self._rate_slots.size:
             T = dPhi @ P @ PhiT
             D[self._rate_slots] += T + T.transpose(0, 2, 1)
@@ -169,11 +168,11 @@ class GroupShadow:
             D = 0.5 * (D + D.transpose(0, 2, 1))
         self.D = D
         if self.second.size:
-            self.H = (self.H.reshape(-1, n * n) @ kron).reshape(self.H.shape)
+            self.H = Phi @ self.H @ PhiT
         self._unfed += 1
         fading = self._unfed >= _UNFED
         if self.X is not None:
-            X = (self.X.reshape(1, n * n) @ kron).reshape(n, n)
+            X = Phi @ self.X @ PhiT
             self.X = None if fading and _negligible(np.abs(np.diag(X)), P) else X
         if self.M is not None:
             M = Phi @ self.M

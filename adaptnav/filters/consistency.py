@@ -14,7 +14,9 @@ since the new filter is optimal for them), and the kept covariance is raised to 
 from __future__ import annotations
 
 import heapq
-from collections.abc import Mapping
+import math
+from collections.abc import Callable, Mapping
+from typing import TypeVar
 
 import numpy as np
 
@@ -26,6 +28,9 @@ HORIZON_UPDATES = 4000
 """Samples of the sensors' schedule the steady-state recursion runs through at most."""
 TOLERANCE = 1e-6
 """Relative change of the covariance over a round of the schedule below which it has converged."""
+PERIOD_EVENTS = 512
+"""Samples in one period of the schedule (the least common multiple of the sensors' intervals, to the
+nanosecond) up to which the recursion is done by doubling (:func:`_periodic_recursion`)."""
 
 
 def steady_covariance(model: StateSpaceModel, intervals: Mapping[str, float], P: np.ndarray) -> np.ndarray:
@@ -49,10 +54,182 @@ def carried_covariance(design: StateSpaceModel, truth: StateSpaceModel, interval
     return _schedule_recursion(design, truth, intervals, P)[1]
 
 
+def _period(intervals: Mapping[str, float]) -> list[tuple[int, list[str]]] | None:
+    """One period of the schedule: (step in ns from the previous sample time, the sensors sampling
+    then, in name order), the first sample a period after the start; None when the period (the least
+    common multiple of the intervals to the nanosecond) holds more than :data:`PERIOD_EVENTS` samples."""
+    ns = {name: round(interval * 1e9) for name, interval in intervals.items() if interval > 0.0}
+    if not ns or min(ns.values()) <= 0:
+        return None
+    period = math.lcm(*ns.values())
+    if sum(period // v for v in ns.values()) > PERIOD_EVENTS:
+        return None
+    times: dict[int, list[str]] = {}
+    for name in sorted(ns):
+        for k in range(1, period // ns[name] + 1):
+            times.setdefault(k * ns[name], []).append(name)
+    out, previous = [], 0
+    for t in sorted(times):
+        out.append((t - previous, times[t]))
+        previous = t
+    return out
+
+
+MapT = TypeVar("MapT")
+
+Riccati = tuple[np.ndarray, np.ndarray, np.ndarray]
+"""(A, G, H) of the map X -> H + A' X (I + G X)^-1 A of a predicted covariance X: an update of
+information G followed by a step with Phi = A' and process noise H."""
+
+
+def _then(first: Riccati, second: Riccati) -> Riccati:
+    """The map ``first`` followed by ``second`` (the composition that structure-preserving doubling
+    squares: Chu, Fan and Lin 2005)."""
+    A1, G1, H1 = first
+    A2, G2, H2 = second
+    W = np.linalg.solve(np.eye(A1.shape[0]) + G2 @ H1, np.hstack([A2, G2 @ A1.T]))
+    n = A1.shape[0]
+    A = A1 @ W[:, :n]
+    G = G1 + A1 @ W[:, n:]
+    H = H2 + A2.T @ H1 @ W[:, :n]
+    return A, 0.5 * (G + G.T), 0.5 * (H + H.T)
+
+
+def _apply(T: Riccati, X: np.ndarray) -> np.ndarray:
+    A, G, H = T
+    out = H + A.T @ X @ np.linalg.solve(np.eye(X.shape[0]) + G @ X, A)
+    return 0.5 * (out + out.T)
+
+
+def _lyapunov_then(first: tuple[np.ndarray, np.ndarray], second: tuple[np.ndarray, np.ndarray]
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """(M, W) of X -> M X M' + W: ``first`` followed by ``second``."""
+    M1, W1 = first
+    M2, W2 = second
+    W = M2 @ W1 @ M2.T + W2
+    return M2 @ M1, 0.5 * (W + W.T)
+
+
+def _power_fixed_point(period: MapT, X: np.ndarray, most: int, then: Callable[[MapT, MapT], MapT],
+                       apply: Callable[[MapT, np.ndarray], np.ndarray]) -> np.ndarray:
+    """The map ``period`` applied to X 2^k times, k the first at which the result changes by less than
+    :data:`TOLERANCE` from 2^(k-1) times; when none up to ``most`` does, exactly ``most`` times (the
+    horizon of the sample-by-sample recursion: a constant the data learn only as 1/t never settles).
+    ``then`` composes two maps, ``apply`` applies one."""
+    powers: list[MapT] = []
+    power, done, previous = period, 1, X
+    while done <= most:
+        powers.append(power)
+        current = apply(power, X)
+        if _converged(current, previous):
+            return current
+        previous = current
+        power, done = then(power, power), done * 2
+    total: MapT | None = None
+    for bit, power in enumerate(powers):
+        if most >> bit & 1:
+            total = power if total is None else then(total, power)
+    return apply(total, X) if total is not None else X
+
+
+def _lyapunov_apply(T: tuple[np.ndarray, np.ndarray], X: np.ndarray) -> np.ndarray:
+    M, W = T
+    out = M @ X @ M.T + W
+    return 0.5 * (out + out.T)
+
+
+def _converged(new: np.ndarray, old: np.ndarray) -> bool:
+    return float(np.abs(new - old).max()) <= TOLERANCE * max(float(np.abs(new).max()), 1e-300)
+
+
+def _periodic_recursion(design: StateSpaceModel, truth: StateSpaceModel | None, intervals: Mapping[str, float],
+                        P: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """:func:`_schedule_recursion` by doubling over a periodic schedule: the design filter's recursion
+    over one period is one map of the predicted covariance (:data:`Riccati`), squared until the
+    covariance after 2^k periods has converged (or 2^k periods hold :data:`HORIZON_UPDATES` samples);
+    the actual covariance of its converged gains under ``truth`` is a linear map over a period,
+    squared likewise. None where the schedule has no short period or a sensor integrates (its
+    interval integrator restarts after each sample, a reset this form does not hold)."""
+    events = _period(intervals)
+    if events is None or any(design.measurements[name].integrator is not None or
+                             not design.measurements[name].sigma2 > 0.0 for name in intervals):
+        return None
+    steps = DiscretizationCache(design.F, design.Qc)
+    n = P.shape[0]
+
+    def information(names: list[str]) -> np.ndarray:
+        out = np.zeros((n, n))
+        for name in names:
+            h = design.measurements[name].h
+            out += np.outer(h, h) * (intervals[name] / design.measurements[name].sigma2)
+        return out
+
+    # maps of the predicted covariance from one sample time to the next: the samples of the first,
+    # then the step; the period ends at its last sample time, before its samples
+    rest: Riccati | None = None
+    for (step_ns, _), (_, before) in zip(events[1:], events[:-1], strict=True):
+        Phi, _, Qd = steps.step(step_ns * 1e-9)
+        T = (np.ascontiguousarray(Phi.T), information(before), Qd)
+        rest = T if rest is None else _then(rest, T)
+    Phi, _, Qd = steps.step(events[0][0] * 1e-9)
+
+    def with_first(info: np.ndarray) -> Riccati:
+        first = (np.ascontiguousarray(Phi.T), info, Qd)
+        return first if rest is None else _then(first, rest)
+
+    # P is taken as right after samples: the first period starts without any
+    X = _apply(with_first(np.zeros((n, n))), P)
+    period = with_first(information(events[-1][1]))
+    periods = HORIZON_UPDATES // sum(len(names) for _, names in events)
+    X = _power_fixed_point(period, X, max(periods - 1, 0), _then, _apply)
+    # X is predicted at the last sample time of a period: its updates, then one more period for the
+    # gains of every sample (the design filter has converged) and the actual covariance of those gains
+    design_P = X
+    for name in events[-1][1]:
+        design_P = _updated(design_P, design.measurements[name], intervals[name])[0]
+    if truth is None:
+        return design_P, design_P
+    true_steps = DiscretizationCache(truth.F, truth.Qc)
+    eye = np.eye(n)
+    linear: tuple[np.ndarray, np.ndarray] | None = None
+    Pd = design_P
+    for step_ns, names in events:
+        Phi, PhiT, Qd = steps.step(step_ns * 1e-9)
+        Pd = predicted(Pd, Phi, PhiT, Qd)
+        M, W = Phi, true_steps.step(step_ns * 1e-9)[2]
+        for name in names:
+            Pd, gain = _updated(Pd, design.measurements[name], intervals[name])
+            A = update_map(gain, design.measurements[name].h, eye)
+            rt = truth.measurements[name].sigma2 / intervals[name]
+            M, W = A @ M, joseph(W, A, rt, np.outer(gain, gain))
+        linear = (M, W) if linear is None else _lyapunov_then(linear, (M, W))
+    assert linear is not None
+    # the actual covariance of the converged gains: their own steady state (a constant the design
+    # learns only as 1/t has a small steady gain, under which the error of the constant still settles)
+    actual = _power_fixed_point(linear, P, 2**62, _lyapunov_then, _lyapunov_apply)
+    return Pd, actual
+
+
+def _updated(P: np.ndarray, m, interval: float) -> tuple[np.ndarray, np.ndarray]:
+    """The covariance after one sample of the measurement ``m`` (noise sigma2 / interval) and its gain."""
+    PH = P @ m.h
+    S = float(m.h @ PH) + m.sigma2 / interval
+    if not S > 0.0:
+        return P, np.zeros_like(PH)
+    gain = PH / S
+    out = P - np.outer(PH, PH) / S
+    return 0.5 * (out + out.T), gain
+
+
 def _schedule_recursion(design: StateSpaceModel, truth: StateSpaceModel | None, intervals: Mapping[str, float],
                         P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The design filter's covariance recursion over the sensors' schedule until it converges, and
-    (with ``truth``) the actual error covariance of its gains under ``truth``'s noises."""
+    (with ``truth``) the actual error covariance of its gains under ``truth``'s noises: by doubling
+    where the schedule has a short period and no sensor integrates (:func:`_periodic_recursion`),
+    else sample by sample for at most :data:`HORIZON_UPDATES` samples."""
+    periodic = _periodic_recursion(design, truth, intervals, P)
+    if periodic is not None:
+        return periodic
     steps = DiscretizationCache(design.F, design.Qc)
     same_q = truth is not None and np.array_equal(truth.Qc, design.Qc)
     true_steps = DiscretizationCache(truth.F, truth.Qc) if truth is not None and not same_q else None

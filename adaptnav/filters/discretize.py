@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
+from collections.abc import Callable
+from functools import partial
+from typing import Generic, TypeVar
 
 import numpy as np
 from scipy.linalg import expm
@@ -39,28 +42,104 @@ def van_loan(F: np.ndarray, Qc: np.ndarray, dt: float) -> tuple[np.ndarray, np.n
     return Phi, Qd
 
 
-class DiscretizationCache:
-    """Van Loan results per step length for one model (steps are keyed to the nanosecond).
+StepT = TypeVar("StepT")
+FinalT = TypeVar("FinalT")
 
-    Streams at fixed rates revisit a handful of step lengths, so the matrix exponential is computed
-    once per distinct step; the step used is the rounded one (an error below 0.5 ns).
+DIGIT_BITS = 6
+"""A step of k nanoseconds is composed of steps of d x 2^(6 j) ns, d the base-64 digits of k."""
+LEVELS = 8
+"""Digit positions tabulated: steps up to 2^48 ns (3.3 days); longer ones are computed directly."""
+DIRECT_STEPS = 64
+"""Distinct step lengths computed directly (one Van Loan exponential each) before composition takes
+over: a stream at fixed rates revisits a handful of lengths, one at incommensurate rates (two clocks,
+50 and 47.9 Hz) a new length at nearly every sample."""
+
+
+class StepTable(Generic[StepT, FinalT]):
+    """Exact steps of any length, each Van Loan exponential computed once.
+
+    A step length (keyed to the nanosecond) met again is a cache hit. The first :data:`DIRECT_STEPS`
+    distinct lengths are computed directly by ``exact``; later ones are composed from a table of
+    steps of d x 64^j ns (d = 1..63, j < :data:`LEVELS`, each computed once, when first needed) by the
+    semigroup law of the step: exp(F (a + b)) = exp(F b) exp(F a) and Qd(a + b) = Phi(b) Qd(a) Phi(b)^T
+    + Qd(b). At most eight compositions per step instead of one matrix exponential, at most 504
+    exponentials ever: exact up to rounding (each composition is exact in real arithmetic), as the
+    scaling and squaring inside :func:`van_loan` is.
+
+    ``exact(key)`` gives a step of ``key`` ns in the form the compositions work on, ``compose(first,
+    second)`` the step ``first`` then ``second`` in that form, ``finish`` the form the caller is given.
     """
 
-    def __init__(self, F: np.ndarray, Qc: np.ndarray, size: int = 512) -> None:
-        self._F = F
-        self._Qc = Qc
+    def __init__(self, exact: Callable[[int], StepT], compose: Callable[[StepT, StepT], StepT],
+                 finish: Callable[[StepT], FinalT], size: int = 512) -> None:
+        self._exact = exact
+        self._compose = compose
+        self._finish = finish
         self._size = size
-        self._cache: OrderedDict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = OrderedDict()
+        self._cache: OrderedDict[int, FinalT] = OrderedDict()
+        self._digits: dict[int, StepT] = {}
+        self._direct = 0
 
-    def step(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(Phi, Phi^T as a contiguous array, Qd) for a step of ``dt`` seconds."""
-        key = round(dt * 1e9)
+    def get(self, key: int) -> FinalT:
+        """The step of ``key`` nanoseconds (>= 0)."""
         hit = self._cache.get(key)
         if hit is not None:
             return hit
-        Phi, Qd = van_loan(self._F, self._Qc, key * 1e-9)
-        hit = (Phi, np.ascontiguousarray(Phi.T), Qd)
+        if self._direct < DIRECT_STEPS or key >> (DIGIT_BITS * LEVELS):
+            self._direct += 1
+            hit = self._finish(self._exact(key))
+        else:
+            hit = self._finish(self._composed(key))
         self._cache[key] = hit
         if len(self._cache) > self._size:
             self._cache.popitem(last=False)
         return hit
+
+    def _composed(self, key: int) -> StepT:
+        mask = (1 << DIGIT_BITS) - 1
+        digits = self._digits
+        out: StepT | None = None
+        shift = 0
+        while key >> shift:
+            part_key = key & (mask << shift)
+            if part_key:
+                part = digits.get(part_key)
+                if part is None:
+                    part = digits[part_key] = self._exact(part_key)
+                out = part if out is None else self._compose(out, part)
+            shift += DIGIT_BITS
+        return out if out is not None else self._exact(0)
+
+
+Step = tuple[np.ndarray, np.ndarray, np.ndarray]
+"""(Phi, Phi^T as a contiguous array, Qd) of one step."""
+
+
+def compose_steps(first: tuple[np.ndarray, np.ndarray], second: tuple[np.ndarray, np.ndarray]
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """(Phi, Qd) of the step ``first`` followed by ``second``: (Phi2 Phi1, Phi2 Qd1 Phi2^T + Qd2)."""
+    Phi1, Qd1 = first
+    Phi2, Qd2 = second
+    return Phi2 @ Phi1, Phi2 @ Qd1 @ Phi2.T + Qd2
+
+
+def _finish(step: tuple[np.ndarray, np.ndarray]) -> Step:
+    Phi, Qd = step
+    return Phi, np.ascontiguousarray(Phi.T), 0.5 * (Qd + Qd.T)
+
+
+class DiscretizationCache:
+    """Van Loan results per step length for one model, through a :class:`StepTable` (steps are keyed
+    to the nanosecond; the step used is the rounded one, an error below 0.5 ns)."""
+
+    def __init__(self, F: np.ndarray, Qc: np.ndarray, size: int = 512) -> None:
+        self._table: StepTable[tuple[np.ndarray, np.ndarray], Step] = StepTable(
+            partial(self._exact, F, Qc), compose_steps, _finish, size)
+
+    @staticmethod
+    def _exact(F: np.ndarray, Qc: np.ndarray, key: int) -> tuple[np.ndarray, np.ndarray]:
+        return van_loan(F, Qc, key * 1e-9)
+
+    def step(self, dt: float) -> Step:
+        """(Phi, Phi^T as a contiguous array, Qd) for a step of ``dt`` seconds."""
+        return self._table.get(round(dt * 1e9))

@@ -27,8 +27,8 @@ from adaptnav.models.assembly import assemble
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.models.statespace import StateSpaceModel
 from adaptnav.synthesis.closed_forms import kappa_squared, mistuning_ratio
-from adaptnav.synthesis.reduction import reduce_constants
-from adaptnav.synthesis.riccati import steady_state
+from adaptnav.synthesis.reduction import Reduction, reduce_constants
+from adaptnav.synthesis.riccati import SteadyState, steady_state
 from adaptnav.synthesis.subspace import complement, touches, unobservable_subspace
 from adaptnav.synthesis.system import continuous_system
 
@@ -40,8 +40,13 @@ def mistuned_variances(true_model: StateSpaceModel, design_model: StateSpaceMode
                        sensors: Sequence[str] | None = None) -> tuple[float, float]:
     """True steady (position, velocity) error variances of the filter designed on ``design_model``
     when the data follow ``true_model`` (the same states, other parameter values)."""
-    design = steady_state(design_model, sensors)
-    red = reduce_constants(continuous_system(true_model, sensors))
+    true = reduce_constants(continuous_system(true_model, sensors))
+    return mistuned_steady(steady_state(design_model, sensors), true)
+
+
+def mistuned_steady(design: SteadyState, red: Reduction) -> tuple[float, float]:
+    """:func:`mistuned_variances` of the design filter's steady state ``design`` against the reduced
+    true system ``red`` (each can then be computed once for many pairs)."""
     true = red.core
     if true.states != design.states:
         raise ValueError(f"true and design models differ in structure: {true.states} vs {design.states}")

@@ -8,7 +8,8 @@ detected" is safe: which costs more depends on the rest of the model (a precise 
 over-modelling cheap, a poor one makes it dear).
 
 So the choice is a Bayes decision (book §3.9: the loss of a filter designed for other parameters than
-the true ones, :func:`~adaptnav.synthesis.criticality.mistuned_variances`):
+the true ones, :func:`~adaptnav.synthesis.criticality.mistuned_variances`; each design's steady state
+and each truth's reduced system computed once):
 
 * the posterior of the component's level q_b = 2 gamma B2 on a grid: a prior mass :data:`PRIOR_NONE` on
   "no component" and the rest log-uniform over the grid, times the profile likelihood of the spectra;
@@ -26,7 +27,10 @@ import numpy as np
 
 from adaptnav.models.assembly import assemble
 from adaptnav.models.params import MotionParams, SensorParams
-from adaptnav.synthesis.criticality import mistuned_variances
+from adaptnav.synthesis.criticality import mistuned_steady
+from adaptnav.synthesis.reduction import reduce_constants
+from adaptnav.synthesis.riccati import steady_state
+from adaptnav.synthesis.system import continuous_system
 
 PRIOR_NONE = 0.5
 """Prior probability that a sensor has no slow component at all (the family's share; chosen on its
@@ -66,14 +70,15 @@ def choose_level(motion: MotionParams, sensors: Mapping[str, SensorParams], name
         levels, weights = posterior(rise, upper)
         keep = weights > 1e-4
         levels, weights = levels[keep], weights[keep]
-        truths = [assemble(motion, _with_slow(sensors, name, v, gamma)) for v in levels]
+        truths = [reduce_constants(continuous_system(assemble(motion, _with_slow(sensors, name, v, gamma))))
+                  for v in levels]
         designs = [upper * NONE_FACTOR] + [upper * 2.0**k for k in DESIGN_STEPS]
         losses = []
         for d in designs:
-            design = assemble(motion, _with_slow(sensors, name, d, gamma))
+            design = steady_state(assemble(motion, _with_slow(sensors, name, d, gamma)))
             loss = 0.0
             for w, truth in zip(weights, truths, strict=True):
-                loss += w * mistuned_variances(truth, design)[0]
+                loss += w * mistuned_steady(design, truth)[0]
             losses.append(loss if math.isfinite(loss) else math.inf)
     except (np.linalg.LinAlgError, ValueError, FloatingPointError, OverflowError, ZeroDivisionError):
         return 0.0

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -96,19 +97,22 @@ def _lag_rows(ch: Channel, T: float, point: int | None) -> list[dict[int, float]
     return [{0: 1.0 / T}, {0: -1.0 / T}]
 
 
-def motion_cell_model(beta: float, T: float, points: Sequence[tuple[tuple[float, ...], float, int]] = ()
+@lru_cache(maxsize=512)
+def motion_cell_model(beta: float, T: float, points: tuple[tuple[tuple[float, ...], float, int], ...] = ()
                       ) -> tuple[np.ndarray, np.ndarray]:
     """Over one cell, X_k = m U_{k-1} + eps_k with Cov eps_k = Q (unit driving intensity), for
     X = (U, A, D, P_1, ...): du = -beta u dt + dw, dA = u dt, dD = A / T dt, A, D and the P reset at each
     cell start; ``points`` lists, per sampled accumulator, (instants in [0, T), weight, source) with
     source 0 for u and 1 for int u: at each instant P += weight x source. Exact: Van Loan steps between
-    the instants. Returns (m, Q)."""
+    the instants. Returns (m, Q), read-only: they are kept for every (beta, T, points) met, across
+    the fits' problems and iterations (a fit revisits the same rates: the motion held, the structure's
+    candidates, a warm start from the last fit)."""
     F = np.array([[-beta, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0 / T, 0.0]])
     Qc = np.zeros((3, 3))
     Qc[0, 0] = 1.0
     if not points:
         Phi, Qd = van_loan(F, Qc, T)
-        return Phi[:, 0].copy(), Qd
+        return _frozen(Phi[:, 0].copy(), Qd)
     n = 3 + len(points)
     instants: dict[float, list[tuple[int, int, float]]] = {}
     for k, (times, weight, source) in enumerate(points):
@@ -137,7 +141,13 @@ def motion_cell_model(beta: float, T: float, points: Sequence[tuple[tuple[float,
             cov[target] += w * cov[source]
             cov[:, target] += w * cov[:, source]
         t = t_next
-    return mean, 0.5 * (cov + cov.T)
+    return _frozen(mean, 0.5 * (cov + cov.T))
+
+
+def _frozen(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+    for a in arrays:
+        a.setflags(write=False)
+    return arrays
 
 
 def motion_unit_spectrum(channels: Sequence[Channel], beta: float, T: float, omega: np.ndarray) -> np.ndarray:
@@ -164,7 +174,7 @@ def motion_unit_spectrum(channels: Sequence[Channel], beta: float, T: float, ome
             points.append(((T + ch.offset,), 1.0, 0))
         else:
             index.append(None)
-    m_vec, Q = motion_cell_model(beta, T, points)
+    m_vec, Q = motion_cell_model(float(beta), float(T), tuple(points))
     n = m_vec.size
     rows = [_lag_rows(ch, T, point) for ch, point in zip(channels, index, strict=True)]
     lags = max(len(r) for r in rows)
