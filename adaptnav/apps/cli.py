@@ -96,7 +96,7 @@ def _replay_arguments(r: argparse.ArgumentParser) -> None:
 
 def _bench(b: argparse.ArgumentParser) -> None:
     b.add_argument("which", nargs="*", default=[],
-                   help="efficiency, throughput, tuning, structure, accuracy, service, family (default: "
+                   help="efficiency, throughput, learning, peers, tuning, structure, accuracy, service, family (default: "
                         "efficiency and throughput)")
     b.add_argument("--runs", type=int, default=None, help="Monte Carlo runs per scenario")
     b.add_argument("--quick", action="store_true", help="fewer runs and samples (a smoke test)")

@@ -21,7 +21,7 @@ from typing import TypeVar
 import numpy as np
 
 from adaptnav.filters.discretize import DiscretizationCache
-from adaptnav.filters.recursion import joseph, predicted, update_map
+from adaptnav.filters.recursion import joseph, predicted, update_map, without_state
 from adaptnav.models.statespace import StateSpaceModel
 
 HORIZON_UPDATES = 4000
@@ -29,8 +29,15 @@ HORIZON_UPDATES = 4000
 TOLERANCE = 1e-6
 """Relative change of the covariance over a round of the schedule below which it has converged."""
 PERIOD_EVENTS = 512
-"""Samples in one period of the schedule (the least common multiple of the sensors' intervals, to the
-nanosecond) up to which the recursion is done by doubling (:func:`_periodic_recursion`)."""
+"""Samples in one period of the schedule up to which the recursion is done by doubling
+(:func:`_periodic_recursion`)."""
+RATE_TOLERANCE = 1e-3
+"""Relative change of a sensor's interval by which a schedule of incommensurate clocks may be taken as
+periodic (the steady covariance moves by about as much: it is a floor for a kept covariance)."""
+INTEGRATOR_NOISE = 1e-9
+"""An interval integrator's sample is exact (the accelerometer's zeta, r = 0); in the doubling it is
+taken with a noise of this share of what the integrator gathers over an interval, which changes the
+covariance by about as much."""
 
 
 def steady_covariance(model: StateSpaceModel, intervals: Mapping[str, float], P: np.ndarray) -> np.ndarray:
@@ -56,18 +63,34 @@ def carried_covariance(design: StateSpaceModel, truth: StateSpaceModel, interval
 
 def _period(intervals: Mapping[str, float]) -> list[tuple[int, list[str]]] | None:
     """One period of the schedule: (step in ns from the previous sample time, the sensors sampling
-    then, in name order), the first sample a period after the start; None when the period (the least
-    common multiple of the intervals to the nanosecond) holds more than :data:`PERIOD_EVENTS` samples."""
+    then, in name order), the first sample a period after the start. The period is the least common
+    multiple of the intervals (to the nanosecond) where it holds at most :data:`PERIOD_EVENTS` samples;
+    else the shortest span that holds a whole number of every sensor's intervals to within
+    :data:`RATE_TOLERANCE` (two clocks at 50 and 47.9 Hz: 24 and 23 samples in 480 ms, the second's
+    interval 0.035 % short), the samples spread evenly over it. None when there is neither."""
     ns = {name: round(interval * 1e9) for name, interval in intervals.items() if interval > 0.0}
     if not ns or min(ns.values()) <= 0:
         return None
-    period = math.lcm(*ns.values())
-    if sum(period // v for v in ns.values()) > PERIOD_EVENTS:
+    exact = math.lcm(*ns.values())
+    counts: dict[str, int] | None = None
+    if sum(exact // v for v in ns.values()) <= PERIOD_EVENTS:
+        counts, period = {name: exact // v for name, v in ns.items()}, exact
+    else:
+        fastest = min(ns.values())
+        for k in range(1, PERIOD_EVENTS + 1):
+            period = k * fastest
+            trial = {name: max(round(period / v), 1) for name, v in ns.items()}
+            if sum(trial.values()) > PERIOD_EVENTS:
+                break
+            if all(abs(period / trial[name] - v) <= RATE_TOLERANCE * v for name, v in ns.items()):
+                counts = trial
+                break
+    if counts is None:
         return None
     times: dict[int, list[str]] = {}
     for name in sorted(ns):
-        for k in range(1, period // ns[name] + 1):
-            times.setdefault(k * ns[name], []).append(name)
+        for k in range(1, counts[name] + 1):
+            times.setdefault(k * period // counts[name], []).append(name)
     out, previous = [], 0
     for t in sorted(times):
         out.append((t - previous, times[t]))
@@ -138,6 +161,21 @@ def _lyapunov_apply(T: tuple[np.ndarray, np.ndarray], X: np.ndarray) -> np.ndarr
     return 0.5 * (out + out.T)
 
 
+def _covariance_like(M: np.ndarray) -> bool:
+    """Finite and, scaled to a unit diagonal, with no direction negative beyond rounding (a doubling
+    that lost its digits: an accelerometer-only model, whose position no sample observes, can; the
+    sample-by-sample recursion then serves)."""
+    if not np.all(np.isfinite(M)):
+        return False
+    d = np.diag(M).copy()
+    if (d < 0.0).any():
+        return False
+    keep = d > 0.0
+    s = 1.0 / np.sqrt(d[keep])
+    scaled = M[np.ix_(keep, keep)] * np.outer(s, s)
+    return not scaled.size or float(np.linalg.eigvalsh(0.5 * (scaled + scaled.T)).min()) >= -1e-6
+
+
 def _converged(new: np.ndarray, old: np.ndarray) -> bool:
     return float(np.abs(new - old).max()) <= TOLERANCE * max(float(np.abs(new).max()), 1e-300)
 
@@ -148,20 +186,25 @@ def _periodic_recursion(design: StateSpaceModel, truth: StateSpaceModel | None, 
     over one period is one map of the predicted covariance (:data:`Riccati`), squared until the
     covariance after 2^k periods has converged (or 2^k periods hold :data:`HORIZON_UPDATES` samples);
     the actual covariance of its converged gains under ``truth`` is a linear map over a period,
-    squared likewise. None where the schedule has no short period or a sensor integrates (its
-    interval integrator restarts after each sample, a reset this form does not hold)."""
+    squared likewise. None where the schedule has no period (:func:`_period`)."""
     events = _period(intervals)
-    if events is None or any(design.measurements[name].integrator is not None or
-                             not design.measurements[name].sigma2 > 0.0 for name in intervals):
+    if events is None:
         return None
     steps = DiscretizationCache(design.F, design.Qc)
     n = P.shape[0]
+    noise: dict[str, float] = {}
+    for name, interval in intervals.items():
+        m = design.measurements[name]
+        noise[name] = m.sigma2 / interval if m.integrator is None else \
+            INTEGRATOR_NOISE * float(steps.step(interval)[2][m.integrator, m.integrator])
+        if not noise[name] > 0.0:
+            return None
 
     def information(names: list[str]) -> np.ndarray:
         out = np.zeros((n, n))
         for name in names:
             h = design.measurements[name].h
-            out += np.outer(h, h) * (intervals[name] / design.measurements[name].sigma2)
+            out += np.outer(h, h) / noise[name]
         return out
 
     # maps of the predicted covariance from one sample time to the next: the samples of the first,
@@ -191,33 +234,43 @@ def _periodic_recursion(design: StateSpaceModel, truth: StateSpaceModel | None, 
         return design_P, design_P
     true_steps = DiscretizationCache(truth.F, truth.Qc)
     eye = np.eye(n)
-    linear: tuple[np.ndarray, np.ndarray] | None = None
+    # one more period with the converged gains: the map of the error covariance over it, and what the
+    # true noises add beyond the design's (the same gains, the same map)
+    excess: tuple[np.ndarray, np.ndarray] | None = None
     Pd = design_P
     for step_ns, names in events:
         Phi, PhiT, Qd = steps.step(step_ns * 1e-9)
         Pd = predicted(Pd, Phi, PhiT, Qd)
-        M, W = Phi, true_steps.step(step_ns * 1e-9)[2]
+        M, W = Phi, true_steps.step(step_ns * 1e-9)[2] - Qd
         for name in names:
-            Pd, gain = _updated(Pd, design.measurements[name], intervals[name])
-            A = update_map(gain, design.measurements[name].h, eye)
-            rt = truth.measurements[name].sigma2 / intervals[name]
-            M, W = A @ M, joseph(W, A, rt, np.outer(gain, gain))
-        linear = (M, W) if linear is None else _lyapunov_then(linear, (M, W))
-    assert linear is not None
-    # the actual covariance of the converged gains: their own steady state (a constant the design
-    # learns only as 1/t has a small steady gain, under which the error of the constant still settles)
-    actual = _power_fixed_point(linear, P, 2**62, _lyapunov_then, _lyapunov_apply)
-    return Pd, actual
+            m, mt = design.measurements[name], truth.measurements[name]
+            Pd, gain = _updated(Pd, m, intervals[name])
+            A = update_map(gain, m.h, eye)
+            dr = 0.0 if m.integrator is not None else (mt.sigma2 - m.sigma2) / intervals[name]
+            M, W = A @ M, joseph(W, A, dr, np.outer(gain, gain))
+            if m.integrator is not None:
+                M[m.integrator, :] = 0.0
+                W = without_state(W, m.integrator)
+        excess = (M, W) if excess is None else _lyapunov_then(excess, (M, W))
+    assert excess is not None
+    # the actual covariance is the design's plus what the excess noise builds up over the horizon
+    # (converged where the gains make the error stationary; a direction no sample observes grows no
+    # further than the sample-by-sample recursion lets it)
+    actual = Pd + _power_fixed_point(excess, np.zeros((n, n)), periods, _lyapunov_then, _lyapunov_apply)
+    return Pd, 0.5 * (actual + actual.T)
 
 
 def _updated(P: np.ndarray, m, interval: float) -> tuple[np.ndarray, np.ndarray]:
-    """The covariance after one sample of the measurement ``m`` (noise sigma2 / interval) and its gain."""
+    """The covariance after one sample of the measurement ``m`` (noise sigma2 / interval; an interval
+    integrator's exact, and it restarts) and its gain."""
     PH = P @ m.h
-    S = float(m.h @ PH) + m.sigma2 / interval
+    S = float(m.h @ PH) + (0.0 if m.integrator is not None else m.sigma2 / interval)
     if not S > 0.0:
         return P, np.zeros_like(PH)
     gain = PH / S
     out = P - np.outer(PH, PH) / S
+    if m.integrator is not None:
+        out = without_state(out, m.integrator)
     return 0.5 * (out + out.T), gain
 
 
@@ -228,7 +281,7 @@ def _schedule_recursion(design: StateSpaceModel, truth: StateSpaceModel | None, 
     where the schedule has a short period and no sensor integrates (:func:`_periodic_recursion`),
     else sample by sample for at most :data:`HORIZON_UPDATES` samples."""
     periodic = _periodic_recursion(design, truth, intervals, P)
-    if periodic is not None:
+    if periodic is not None and all(_covariance_like(M) for M in periodic):
         return periodic
     steps = DiscretizationCache(design.F, design.Qc)
     same_q = truth is not None and np.array_equal(truth.Qc, design.Qc)
