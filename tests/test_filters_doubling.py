@@ -13,7 +13,7 @@ import pytest
 from scipy.linalg import solve_discrete_are
 
 import adaptnav.filters.consistency as consistency
-from adaptnav.filters.discretize import DIRECT_STEPS, DiscretizationCache, van_loan
+from adaptnav.filters.discretize import DiscretizationCache, StepTable, compose_steps, van_loan
 from adaptnav.models.assembly import assemble
 from adaptnav.models.params import MotionParams, SensorParams
 
@@ -22,9 +22,6 @@ def test_composed_steps_equal_one_exponential_and_the_ou_closed_form():
     beta, q = 0.37, 2.0 * 0.37 * 4.0
     F, Qc = np.array([[-beta]]), np.array([[q]])
     steps = DiscretizationCache(F, Qc)
-    rng = np.random.default_rng(5)
-    for dt in rng.uniform(0.0, 0.05, DIRECT_STEPS):  # past the directly computed lengths
-        steps.step(float(dt))
     for dt in (0.0123456789, 0.0209, 1.5, 3600.0):
         Phi, PhiT, Qd = steps.step(dt)
         t = round(dt * 1e9) * 1e-9
@@ -33,13 +30,29 @@ def test_composed_steps_equal_one_exponential_and_the_ou_closed_form():
         assert PhiT[0, 0] == Phi[0, 0]
 
 
+def test_a_step_is_the_same_whatever_came_before():
+    # (a restored filter continues bit for bit: no step depends on the lengths met before it)
+    F = np.array([[0.0, 1.0], [0.0, -0.2]])
+    Qc = np.diag([0.0, 0.4])
+
+    def table() -> StepTable:
+        return StepTable(lambda key: van_loan(F, Qc, key * 1e-9), compose_steps, lambda step: step)
+
+    fresh, used = table(), table()
+    for dt in np.random.default_rng(7).uniform(0.0, 0.05, 300):
+        used.get(round(dt * 1e9))
+    for key in (12_345_679, 20_876_827, 1_000_000_000):
+        for a, b in zip(fresh.get(key), used.get(key), strict=True):
+            assert np.array_equal(a, b)
+
+
 def test_composed_steps_of_an_accelerometer_pair_equal_one_exponential():
     model = assemble(MotionParams(C2=1e-3, beta=0.5), {
         "lowg": SensorParams(kind="acceleration", sigma2=1e-5, Omega=0.0, period=0.02),
         "highg": SensorParams(kind="acceleration", sigma2=2e-4, B2=1e-4, gamma=0.01, Omega=0.0, period=1 / 47.9)})
     steps = DiscretizationCache(model.F, model.Qc)
     rng = np.random.default_rng(6)
-    lengths = rng.uniform(0.0, 0.021, 3 * DIRECT_STEPS)
+    lengths = rng.uniform(0.0, 0.021, 200)
     worst = 0.0
     for dt in lengths:
         Phi, _, Qd = steps.step(float(dt))

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adaptnav.filters.discretize import StepTable, van_loan
+from adaptnav.filters.discretize import SharedTables, StepTable, model_key, van_loan
 from adaptnav.models.assembly import assemble
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.models.state import MOTION
@@ -134,6 +134,10 @@ def parameters(model: StateSpaceModel, motion: MotionParams, sensors: Mapping[st
 DerivedStep = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 """(Phi, Qd, dPhi of the rates (r, n, n), dQd of all parameters (p, n, n)) of one step."""
 
+_DERIVED: SharedTables[StepTable] = SharedTables()
+"""Tables of the steps and their derivatives, by the content of the model and of the parameters'
+derivatives (a filter rebuilt after a retune that left F and Qc as they were finds its table)."""
+
 
 class StepDerivatives:
     """Phi, Qd of a step and their derivatives in each parameter, per step length, through a
@@ -147,8 +151,10 @@ class StepDerivatives:
         self.F, self.Qc = model.F, model.Qc
         self.params = tuple(params)
         self.rates = np.array([i for i, p in enumerate(self.params) if not p.intensity], dtype=int)
-        self._table: StepTable[DerivedStep, tuple[np.ndarray, ...]] = StepTable(
-            self._exact, self._compose, self._finish, size)
+        key = model_key(self.F, self.Qc, *(a for p in self.params for a in (p.dF, p.dQc, np.array(p.value))),
+                        self.rates)
+        self._table: StepTable[DerivedStep, tuple[np.ndarray, ...]] = _DERIVED.get(
+            key, lambda: StepTable(self._exact, self._compose, self._finish, size))
 
     def step(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(Phi, Phi^T, Qd, dPhi of the rates (r, n, n), dQd of all parameters (p, n, n))."""

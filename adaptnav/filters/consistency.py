@@ -168,9 +168,10 @@ def _covariance_like(M: np.ndarray) -> bool:
     if not np.all(np.isfinite(M)):
         return False
     d = np.diag(M).copy()
-    if (d < 0.0).any():
+    floor = 1e-12 * max(float(np.abs(d).max()), 1e-300)
+    if (d < -floor).any():
         return False
-    keep = d > 0.0
+    keep = d > floor
     s = 1.0 / np.sqrt(d[keep])
     scaled = M[np.ix_(keep, keep)] * np.outer(s, s)
     return not scaled.size or float(np.linalg.eigvalsh(0.5 * (scaled + scaled.T)).min()) >= -1e-6

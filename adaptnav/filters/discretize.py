@@ -49,22 +49,21 @@ DIGIT_BITS = 6
 """A step of k nanoseconds is composed of steps of d x 2^(6 j) ns, d the base-64 digits of k."""
 LEVELS = 8
 """Digit positions tabulated: steps up to 2^48 ns (3.3 days); longer ones are computed directly."""
-DIRECT_STEPS = 64
-"""Distinct step lengths computed directly (one Van Loan exponential each) before composition takes
-over: a stream at fixed rates revisits a handful of lengths, one at incommensurate rates (two clocks,
-50 and 47.9 Hz) a new length at nearly every sample."""
+TABLES = 32
+"""Step tables kept for models met again (a retune that changes only a white level keeps F and Qc)."""
 
 
 class StepTable(Generic[StepT, FinalT]):
     """Exact steps of any length, each Van Loan exponential computed once.
 
-    A step length (keyed to the nanosecond) met again is a cache hit. The first :data:`DIRECT_STEPS`
-    distinct lengths are computed directly by ``exact``; later ones are composed from a table of
-    steps of d x 64^j ns (d = 1..63, j < :data:`LEVELS`, each computed once, when first needed) by the
-    semigroup law of the step: exp(F (a + b)) = exp(F b) exp(F a) and Qd(a + b) = Phi(b) Qd(a) Phi(b)^T
-    + Qd(b). At most eight compositions per step instead of one matrix exponential, at most 504
-    exponentials ever: exact up to rounding (each composition is exact in real arithmetic), as the
-    scaling and squaring inside :func:`van_loan` is.
+    A step length (keyed to the nanosecond) met again is a cache hit; a new one is composed from a table
+    of steps of d x 64^j ns (d = 1..63, j < :data:`LEVELS`, each computed once by ``exact``, when first
+    needed) by the semigroup law of the step: exp(F (a + b)) = exp(F b) exp(F a) and Qd(a + b) = Phi(b)
+    Qd(a) Phi(b)^T + Qd(b). At most eight compositions per step instead of one matrix exponential, at
+    most 504 exponentials ever (a stream at incommensurate rates, two clocks at 50 and 47.9 Hz, meets a
+    new length at nearly every sample): exact up to rounding, as the scaling and squaring inside
+    :func:`van_loan` is. Every step is a function of its length alone, whatever came before (a restored
+    filter continues bit for bit), so a table serves every filter of the same model.
 
     ``exact(key)`` gives a step of ``key`` ns in the form the compositions work on, ``compose(first,
     second)`` the step ``first`` then ``second`` in that form, ``finish`` the form the caller is given.
@@ -78,18 +77,13 @@ class StepTable(Generic[StepT, FinalT]):
         self._size = size
         self._cache: OrderedDict[int, FinalT] = OrderedDict()
         self._digits: dict[int, StepT] = {}
-        self._direct = 0
 
     def get(self, key: int) -> FinalT:
         """The step of ``key`` nanoseconds (>= 0)."""
         hit = self._cache.get(key)
         if hit is not None:
             return hit
-        if self._direct < DIRECT_STEPS or key >> (DIGIT_BITS * LEVELS):
-            self._direct += 1
-            hit = self._finish(self._exact(key))
-        else:
-            hit = self._finish(self._composed(key))
+        hit = self._finish(self._exact(key) if key >> (DIGIT_BITS * LEVELS) else self._composed(key))
         self._cache[key] = hit
         if len(self._cache) > self._size:
             self._cache.popitem(last=False)
@@ -128,13 +122,40 @@ def _finish(step: tuple[np.ndarray, np.ndarray]) -> Step:
     return Phi, np.ascontiguousarray(Phi.T), 0.5 * (Qd + Qd.T)
 
 
+def model_key(*arrays: np.ndarray) -> tuple:
+    """A key of arrays by their content (shapes and bytes)."""
+    return tuple((a.shape, a.tobytes()) for a in arrays)
+
+
+class SharedTables(Generic[FinalT]):
+    """The :data:`TABLES` step tables last used, by the content of what made them."""
+
+    def __init__(self) -> None:
+        self._tables: OrderedDict[tuple, FinalT] = OrderedDict()
+
+    def get(self, key: tuple, make: Callable[[], FinalT]) -> FinalT:
+        table = self._tables.get(key)
+        if table is None:
+            table = self._tables[key] = make()
+            if len(self._tables) > TABLES:
+                self._tables.popitem(last=False)
+        else:
+            self._tables.move_to_end(key)
+        return table
+
+
+_TABLES: SharedTables[StepTable] = SharedTables()
+
+
 class DiscretizationCache:
-    """Van Loan results per step length for one model, through a :class:`StepTable` (steps are keyed
-    to the nanosecond; the step used is the rounded one, an error below 0.5 ns)."""
+    """Van Loan results per step length for one model, through a :class:`StepTable` shared by every
+    cache of the same (F, Qc) (steps are keyed to the nanosecond; the step used is the rounded one, an
+    error below 0.5 ns)."""
 
     def __init__(self, F: np.ndarray, Qc: np.ndarray, size: int = 512) -> None:
-        self._table: StepTable[tuple[np.ndarray, np.ndarray], Step] = StepTable(
-            partial(self._exact, F, Qc), compose_steps, _finish, size)
+        self._table: StepTable[tuple[np.ndarray, np.ndarray], Step] = _TABLES.get(
+            model_key(F, Qc), lambda: StepTable(partial(self._exact, F.copy(), Qc.copy()), compose_steps,
+                                                _finish, size))
 
     @staticmethod
     def _exact(F: np.ndarray, Qc: np.ndarray, key: int) -> tuple[np.ndarray, np.ndarray]:
