@@ -542,6 +542,69 @@ def test_estimate_payloads_hold_the_json_encoders_values_for_random_estimates():
     assert outcomes["bytes"] > 10000 and outcomes["type"] > 1000  # both well-formed and refused ones
 
 
+def _reference_with_extras(e):
+    """An Estimate payload with optional fields as the JSON encoder writes it, refusing any non-finite
+    number wherever it is nested (the reference)."""
+    required = json.loads(_json_estimate(e))
+    return json.dumps({**required, **e.extras}, separators=(",", ":"), allow_nan=False).encode()
+
+
+def _random_extras(rng):
+    def leaf():
+        if rng.random() < 0.03:
+            return rng.choice([NAN, INF, -INF, np.float64(NAN)])
+        return rng.choice([_random_float(rng), None, rng.randint(0, 9), "null", True])
+
+    def nested(depth):
+        if depth == 0 or rng.random() < 0.4:
+            return leaf()
+        if rng.random() < 0.5:
+            return [nested(depth - 1) for _ in range(rng.randint(0, 3))]
+        return {f"k{i}": nested(depth - 1) for i in range(rng.randint(0, 3))}
+
+    return {name: nested(3) for name in rng.sample(["budget", "self_check", "time_to_tolerance", "cov"],
+                                                    rng.randint(1, 3))}
+
+
+def test_estimate_optional_fields_are_written_as_the_json_encoder_does_and_never_non_finite():
+    rng = random.Random(7)
+    outcomes = Counter()
+    for _ in range(5000):
+        e = EST._replace(extras=_random_extras(rng))
+        ours, reference = _outcome(encode_estimate, e), _outcome(_reference_with_extras, e)
+        assert _same_payload(ours, reference), e
+        outcomes[type(ours).__name__ if isinstance(ours, bytes) else ours.__name__] += 1
+        if isinstance(ours, bytes):
+            outcomes["with null"] += b"null" in ours
+    assert outcomes["bytes"] > 1000 and outcomes["ValueError"] > 300 and outcomes["with null"] > 500, outcomes
+
+
+@pytest.mark.parametrize("extras", [
+    {"budget": {"fluctuation": [0.5, NAN]}},
+    {"self_check": [1.0, INF]},
+    {"time_to_tolerance": [None, -INF]},  # next to a null that is meant
+    {"deep": [[[{"x": NAN}]]]},
+])
+def test_a_non_finite_optional_field_is_refused(extras):
+    with pytest.raises(ValueError, match="non-finite optional field"):
+        encode_estimate(EST._replace(extras=extras))
+
+
+def test_a_null_optional_field_is_written_as_null():
+    payload = encode_estimate(EST._replace(extras={"time_to_tolerance": [None, 2.5]}))
+    assert payload.endswith(b',"mode":"normal","time_to_tolerance":[null,2.5]}')
+
+
+def test_an_estimate_that_cannot_be_encoded_is_counted_and_not_published():
+    from adaptnav.wire.ingest import Ingest
+
+    ingest = Ingest(prefix="adaptnav")
+    outputs = [EST._replace(extras={"budget": [NAN]}), EST._replace(var_velocity=(NAN, 0.0)), EST]
+    published = ingest.encode_for("adaptnav", "v1", outputs)
+    assert [p.payload for p in published] == [encode_estimate(EST)]
+    assert ingest.stats.unpublishable == 2 and ingest.stats.estimates == 1
+
+
 class _Name(str):
     pass
 

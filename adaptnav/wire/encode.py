@@ -3,7 +3,9 @@
 Same value, same bytes. Numbers are written by msgspec (shortest round-trip digits, exponents as
 ``1e20``). An encoder raises :class:`ValueError` on a non-finite number or a negative variance: those
 are bugs upstream and must never reach the wire (msgspec itself would write ``null``).
-Estimates, the hot path, are checked by hand; the other payloads against their pydantic model.
+Estimates, the hot path, are checked by hand (their optional fields only when the payload holds a
+``null``, the one way msgspec writes a non-finite number); the other payloads against their pydantic
+model.
 """
 
 from __future__ import annotations
@@ -75,11 +77,16 @@ def encode_estimate(e: Estimate) -> bytes:
         "t": e.t, "seq": e.seq, "position": position, "velocity": velocity,
         "var_position": var_position, "var_velocity": var_velocity, "sensors": e.sensors, "mode": e.mode,
     }
-    if e.extras:
-        if not _finite(e.extras):
-            raise ValueError(f"estimate at t={e.t} has a non-finite optional field")
-        payload.update(e.extras)
-    return _encode(payload)
+    extras = e.extras
+    if not extras:
+        return _encode(payload)
+    payload.update(extras)
+    data = _encode(payload)
+    # msgspec writes a non-finite number as null: only a payload with a null can hold one (an optional
+    # field may be null on purpose, e.g. no time to tolerance), and only then are the extras walked.
+    if b"null" in data and not _finite(extras):
+        raise ValueError(f"estimate at t={e.t} has a non-finite optional field")
+    return data
 
 
 def _per_axis(x: float | tuple[float, ...]) -> float | list[float]:
