@@ -70,6 +70,47 @@ def test_lost_samples_are_an_alarm_with_their_count():
     assert gaps[0]["type"] == "alarm" and gaps[0]["sensor"] == "gps"
 
 
+def _seq_sample(t: int, seq: int) -> bytes:
+    return b'{"t":%d,"kind":"position","value":[1.5],"seq":%d}' % (t, seq)
+
+
+def test_seq_gaps_are_counted_once_and_only_between_accepted_samples():
+    ingest = Ingest()
+    key = "adaptnav/v1/sensor/gps"
+    evidence = []
+    for t, seq in enumerate((0, 1, 2, 7, 8, 8, 3, 4, 10)):
+        out = ingest.receive(key, _seq_sample(10 + t, seq), 0)
+        evidence += [json.loads(p.payload)["evidence"] for p in out if json.loads(p.payload).get("code") == "seq_gap"]
+    assert evidence == [{"lost": 4, "after_seq": 2, "before_seq": 7}, {"lost": 5, "after_seq": 4, "before_seq": 10}]
+    assert ingest.stats.lost_samples == 9  # a seq that goes back (a restarted publisher) starts the count again
+    # neither a payload that is not a sample nor a sample the engine refuses (t not increasing) moves the count
+    ingest.receive(key, b"not json", 0)
+    assert _codes(ingest.receive(key, _seq_sample(5, 30), 0)) == ["not_increasing"]
+    ingest.receive(key, _seq_sample(30, 11), 0)
+    assert ingest.stats.lost_samples == 9
+
+
+def test_samples_the_daemon_shed_are_not_counted_lost():
+    ingest = Ingest()
+    key = "adaptnav/v1/sensor/gps"
+    ingest.receive(key, _seq_sample(10, 4), 0)
+    ingest.shed(key, [5, 6])
+    (gap,) = [json.loads(p.payload) for p in ingest.receive(key, _seq_sample(11, 8), 0) if p.key.endswith("/event")]
+    assert gap["evidence"] == {"lost": 1, "after_seq": 4, "before_seq": 8, "shed": 2}
+    assert ingest.stats.lost_samples == 1
+    ingest.shed(key, [9])
+    assert _codes(ingest.receive(key, _seq_sample(12, 10), 0)) == [] and ingest.stats.lost_samples == 1
+
+
+def test_the_samples_as_parsed_are_handed_back_one_per_message():
+    ingest = Ingest()
+    samples = []
+    ingest.receive_many([("adaptnav/v1/sensor/gps", _seq_sample(10, 3), 0), ("adaptnav/v1/truth", b"{}", 0),
+                         ("adaptnav/v1/sensor/gps", b"junk", 0), ("adaptnav/v1/command", b'{"type":"reset"}', 0)],
+                        samples)
+    assert [None if s is None else (s.t, s.value, s.seq) for s in samples] == [(10.0, (1.5,), 3), None, None, None]
+
+
 def test_a_vehicle_touched_after_a_restore_is_released_when_idle():
     ingest = Ingest(idle_release_s=10.0)
     ingest.receive("adaptnav/v1/sensor/gps", SAMPLE % 1, 0)

@@ -20,7 +20,6 @@ from adaptnav.io.zenoh.config import client_config, open_session
 from adaptnav.io.zenoh.daemon import Daemon, DaemonOptions
 from adaptnav.io.zenoh.health import HealthMonitor, health_line, latency_summary
 from adaptnav.io.zenoh.inbox import Inbox
-from adaptnav.io.zenoh.loss import SeqTracker
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -62,14 +61,6 @@ def test_latency_percentiles_and_the_health_line() -> None:
     assert monitor.summary(11_000_000_000, {})["latency_ms"] is None and latency_summary([]) is None
 
 
-def test_seq_gaps_are_counted_once() -> None:
-    tracker = SeqTracker()
-    gaps = [tracker.see("k", json.dumps({"seq": s}).encode()) for s in (0, 1, 2, 7, 8, 8, 3, 4, 10)]
-    assert [(g.after, g.before, g.lost) for g in gaps if g] == [(2, 7, 4), (4, 10, 5)]
-    assert tracker.lost == 9  # a seq that goes back (a restarted publisher) starts the count again
-    assert tracker.see("k", b"not json") is None and tracker.see("k", b'{"t": 1}') is None
-
-
 def test_health_is_published_logged_and_queryable(caplog: pytest.LogCaptureFixture) -> None:
     endpoint = _endpoint()
     caplog.set_level("INFO", logger="adaptnav")
@@ -78,6 +69,9 @@ def test_health_is_published_logged_and_queryable(caplog: pytest.LogCaptureFixtu
         published: list[dict] = []
         sub = session.declare_subscriber("adaptnav/_daemon/*/health",
                                          lambda s: published.append(json.loads(s.payload.to_bytes())))
+        events: list[dict] = []
+        event_sub = session.declare_subscriber("adaptnav/v1/event",
+                                               lambda s: events.append(json.loads(s.payload.to_bytes())))
         list(session.get("adaptnav/*/state", timeout=2.0))
         for i in [*range(10), *range(15, 20)]:  # seq 10-14 never sent: 5 lost
             session.put("adaptnav/v1/sensor/gps", json.dumps(
@@ -88,9 +82,12 @@ def test_health_is_published_logged_and_queryable(caplog: pytest.LogCaptureFixtu
         (reply,) = session.get("adaptnav/_daemon/adaptnavd/health", timeout=2.0)
         now = json.loads(reply.ok.payload.to_bytes())
         sub.undeclare()
+        event_sub.undeclare()
         assert daemon.stats.errors == 0
     assert published and max(p["input_rate"] for p in published) > 0
     assert now["accepted"] == 15 and now["rejected_by_code"] == {"not_json": 1} and now["lost_samples"] == 5
+    gaps = [e["evidence"] for e in events if e["code"] == "seq_gap"]  # the gap once: one alarm, counted once
+    assert gaps == [{"lost": 5, "after_seq": 9, "before_seq": 15}]
     assert now["queue_capacity"] == 10_000 and now["vehicles"] == 1 and now["daemon"] == "adaptnavd"
     latency = next(p["latency_ms"] for p in published if p["latency_ms"])
     assert 0 < latency["p50"] <= latency["p99"] < 1000
@@ -145,12 +142,13 @@ def test_a_killed_or_hung_sensor_process_is_seen_within_about_a_second() -> None
             hung = time.monotonic()
             doppler.send_signal(signal.SIGSTOP)  # alive but silent: the link lease (1 s) runs out
             assert watch.wait("event:doppler", "sensor_left", hung) < 2.5
-            before = daemon.seq.lost
+            before = daemon.counters()["lost_samples"]
             resumed = time.monotonic()
             doppler.send_signal(signal.SIGCONT)
             watch.wait("event:doppler", "sensor_joined", resumed, timeout=10)
             time.sleep(1.0)
-            assert daemon.seq.lost > before  # what it could not send while cut off is counted, not silent
+            # what it could not send while cut off is counted, not silent
+            assert daemon.counters()["lost_samples"] > before
         finally:
             for proc in (radio, doppler):
                 proc.send_signal(signal.SIGCONT)

@@ -83,6 +83,9 @@ class IngestStats:
     """Outputs that could not be encoded (never expected: a bug upstream), logged and dropped."""
     errors: int = 0
     """Messages whose handling raised (never expected: a bug), each an ``internal_error`` alarm."""
+    lost_samples: int = 0
+    """Samples missing between accepted ones of a sensor, by its ``seq`` numbers: the sum of the ``lost``
+    of the ``seq_gap`` alarms (the samples the daemon shed itself are not counted)."""
     released: int = 0
     """Idle vehicles released."""
 
@@ -198,9 +201,13 @@ class Ingest:
         """One input message: its outputs, encoded, in the engine's order."""
         return self.receive_many([(key, data, receive_ns)])[0]
 
-    def receive_many(self, messages: Iterable[tuple[str, bytes, int]]) -> list[list[Published]]:
+    def receive_many(self, messages: Iterable[tuple[str, bytes, int]],
+                     samples: list[SensorSample | None] | None = None) -> list[list[Published]]:
         """Several input messages at once, in order: all parsed, then all fed, then all encoded (each
-        phase runs with its code and data warm in the caches). One list of outputs per message."""
+        phase runs with its code and data warm in the caches). One list of outputs per message.
+
+        ``samples``, when given, gets one entry per message: the sample as parsed when the message is a
+        well-formed sensor sample, else None (so that a caller need not parse a payload again)."""
         stats = self.stats
         parsed = []
         for key, data, receive_ns in messages:
@@ -209,6 +216,8 @@ class Ingest:
             if route is None:
                 stats.ignored += 1
                 parsed.append(None)
+                if samples is not None:
+                    samples.append(None)
                 continue
             try:
                 if route.is_sensor:
@@ -220,6 +229,8 @@ class Ingest:
             except Exception as exc:  # never expected: a bug in the parser; this message only
                 item = Rejection(Code.INTERNAL_ERROR, f"the parser failed ({_failure(exc, key)})")
             parsed.append((route, receive_ns, item))
+            if samples is not None:
+                samples.append(item if type(item) is SensorSample else None)
         fed = []
         for entry in parsed:
             if entry is None:
@@ -256,29 +267,35 @@ class Ingest:
                                  what + item.reason)
         if route.is_sensor:
             outputs = engine.feed(vehicle, route.sensor, item, receive_ns / NS)  # type: ignore[arg-type]
-            if item.seq is not None and outputs and any(type(o) is Estimate for o in outputs):  # type: ignore[union-attr]
-                outputs += self._seq_gap(route, item)  # type: ignore[arg-type]
+            if item.seq is not None and Estimate in map(type, outputs):  # type: ignore[union-attr]
+                gap = self._seq_gap(route, item)  # type: ignore[arg-type]
+                if gap is not None:
+                    outputs.append(gap)
         else:
             outputs = engine.command(vehicle, item)  # type: ignore[arg-type]
         if vehicle in engine.vehicles:
             self._last_seen[route.prefix, vehicle] = receive_ns
         return outputs
 
-    def _seq_gap(self, route: _Route, sample: SensorSample) -> list[Output]:
+    def _seq_gap(self, route: _Route, sample: SensorSample) -> Event | None:
         """An ``alarm`` when an accepted sample's ``seq`` skips numbers: samples were lost on the way
-        (those the daemon shed itself, :meth:`shed`, are not: they have an ``overload`` event)."""
+        (those the daemon shed itself, :meth:`shed`, are not: they have an ``overload`` event). This is
+        the one place that tells a gap, counted in ``stats.lost_samples``; a ``seq`` that goes back (a
+        publisher restarted) starts the count again."""
         key = (route.prefix, route.vehicle, route.sensor or "")
+        seq: int = sample.seq  # type: ignore[assignment]
         last = self._seq.get(key)
-        self._seq[key] = sample.seq  # type: ignore[assignment]
-        shed = self._shed.explained(key, last, sample.seq) if self._shed else 0  # type: ignore[arg-type]
-        if last is None or not sample.seq > last + 1:  # type: ignore[operator]
-            return []
-        lost = sample.seq - last - 1 - shed  # type: ignore[operator]
+        self._seq[key] = seq
+        shed = self._shed.explained(key, last, seq) if self._shed else 0
+        if last is None or not seq > last + 1:
+            return None
+        lost = seq - last - 1 - shed
         if not lost > 0:
-            return []
-        return [Event(route.vehicle, sample.t, EventType.ALARM, route.sensor,
-                      f"{lost} sample(s) lost before this one (seq {last} -> {sample.seq})", Code.SEQ_GAP,
-                      {"lost": lost, "after_seq": last, "before_seq": sample.seq, **({"shed": shed} if shed else {})})]
+            return None
+        self.stats.lost_samples += lost
+        return Event(route.vehicle, sample.t, EventType.ALARM, route.sensor,
+                     f"{lost} sample(s) lost before this one (seq {last} -> {seq})", Code.SEQ_GAP,
+                     {"lost": lost, "after_seq": last, "before_seq": seq, **({"shed": shed} if shed else {})})
 
     def shed(self, key: str, seqs: Iterable[int]) -> None:
         """Samples on sensor ``key`` with these ``seq`` numbers never reached the ingest: the daemon shed

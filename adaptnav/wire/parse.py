@@ -58,9 +58,14 @@ class _Time(msgspec.Struct):
     t: Any = None
 
 
+class _Seq(msgspec.Struct):
+    seq: msgspec.Raw = _ABSENT
+
+
 _decode_sample = msgspec.json.Decoder(_Sample).decode
 _decode_command = msgspec.json.Decoder(_Command).decode
 _decode_time = msgspec.json.Decoder(_Time).decode
+_decode_seq = msgspec.json.Decoder(_Seq).decode
 _KINDS = frozenset(SENSOR_KINDS)
 _WHERE = re.compile(r" - at `\$\.?(?P<field>[A-Za-z_]*)")
 
@@ -194,6 +199,16 @@ _MAX_SEQ = 2**63 - 1
 def _hint_seq(raw: msgspec.Raw) -> int | None:
     seq = _hint(raw)
     return seq if type(seq) is int and 0 <= seq <= _MAX_SEQ else None
+
+
+def sample_seq(data: bytes) -> int | None:
+    """The ``seq`` of a sample payload that is not parsed otherwise (one the daemon sheds), by the rule
+    of :func:`parse_sample`; None if it has no usable one. Only that field is read."""
+    try:
+        seq = _decode_seq(data).seq
+    except (msgspec.MsgspecError, RecursionError):
+        return None
+    return _hint_seq(seq) if seq else None
 
 
 def _hint_std(raw: msgspec.Raw, axes: int) -> tuple[float, ...] | None:

@@ -72,13 +72,12 @@ from adaptnav.io.zenoh.acl import access_control
 from adaptnav.io.zenoh.config import LINK_LEASE_MS, open_session, router_settings
 from adaptnav.io.zenoh.health import HealthMonitor, health_line
 from adaptnav.io.zenoh.inbox import Inbox
-from adaptnav.io.zenoh.loss import SeqTracker, seq_of
 from adaptnav.io.zenoh.partition import daemon_name, service_key, vehicle_chunks
 from adaptnav.io.zenoh.security import SecuritySettings, daemon_zenoh_id
 from adaptnav.types import Code, Estimate, Event, EventType, SensorSample
 from adaptnav.wire.ingest import Ingest, Published
 from adaptnav.wire.keys import parse_topic, topic
-from adaptnav.wire.parse import parse_sample
+from adaptnav.wire.parse import sample_seq
 
 if TYPE_CHECKING:  # rerun is imported only by who logs to it (it takes half a second to import)
     from adaptnav.io.rerun.log import RerunLogger
@@ -103,6 +102,18 @@ def _last_t(envelope: dict[str, Any], vehicle: str) -> float:
     except (KeyError, TypeError, IndexError):
         return 0.0
     return t if type(t) is float and math.isfinite(t) else 0.0
+
+
+def _log_seq_gaps(run: Sequence[_Input], results: list[list[Published]]) -> None:
+    """A warning for each ``seq_gap`` alarm among the outputs of ``run`` (the ingest tells the gaps)."""
+    for item, published in zip(run, results, strict=True):
+        for p in published:
+            output = p.output
+            if type(output) is Event and output.code == Code.SEQ_GAP and output.evidence is not None:
+                gap = output.evidence
+                shed = gap.get("shed", 0)
+                log.warning("%d samples lost on %s (seq %d to %d%s)", gap["lost"], item.key, gap["after_seq"],
+                            gap["before_seq"], f", {shed} more shed here" if shed else "")
 
 
 def _mcap_time_ns(t: float | None, fallback_ns: int) -> int:
@@ -215,14 +226,13 @@ class Daemon:
         self.rerun = rerun
         self.recorder = recorder
         self.stats = DaemonStats()
-        self.seq = SeqTracker()
         self.last_health: dict[str, Any] | None = None
         self._inbox: Inbox[object] = Inbox(queue_size)
         self._shed_lock = threading.Lock()
         self._shed_report: dict[str, int] = {}
         """Input key -> inputs shed since the last ``overload`` events (Zenoh threads add, the worker takes)."""
         self._shed_excuse: dict[str, list[int]] = {}
-        """Sensor key -> ``seq`` of the samples shed, not yet handed to the seq trackers."""
+        """Sensor key -> ``seq`` of the samples shed, not yet handed to the ingest."""
         self._next_shed_report = 0.0
         self._health = HealthMonitor(time.time_ns())
         self._session: zenoh.Session | None = None
@@ -325,7 +335,7 @@ class Daemon:
         is_sample = len(rest) == 3 and rest[1] == "sensor"
         item = _Input(key, sample.payload.to_bytes(), time.time_ns())
         if not self._inbox.offer(item, reserve=0 if is_sample else _CONTROL_RESERVE):
-            self._shed(key, seq_of(item.data) if is_sample else None, is_sample)
+            self._shed(key, sample_seq(item.data) if is_sample else None, is_sample)
 
     def _on_liveliness(self, sample: zenoh.Sample) -> None:
         if not self._inbox.offer(_Liveliness(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT),
@@ -395,30 +405,31 @@ class Daemon:
 
     def _handle_inputs(self, run: list[_Input]) -> None:
         self.stats.inputs += len(run)
+        ingest = self.ingest
         if self._shed_excuse:
             with self._shed_lock:
                 excused, self._shed_excuse = self._shed_excuse, {}
             for key, seqs in excused.items():
-                self.seq.shed(key, seqs)
-                self.ingest.shed(key, seqs)
-        results = self.ingest.receive_many([(i.key, i.data, i.receive_ns) for i in run])
+                ingest.shed(key, seqs)
+        lost_before = ingest.stats.lost_samples
+        samples: list[SensorSample | None] | None = None if self.rerun is None else []
+        results = ingest.receive_many([(i.key, i.data, i.receive_ns) for i in run], samples)
+        if ingest.stats.lost_samples != lost_before:
+            _log_seq_gaps(run, results)
         if self._seqs is not None:
             self._reserve_seqs(results)
-        for item, published in zip(run, results, strict=True):
+        for i, (item, published) in enumerate(zip(run, results, strict=True)):
             try:
-                self._handle_result(item, published)
+                self._handle_result(item, published, None if samples is None else samples[i])
             except Exception:  # one input's trouble (a recorder, a dashboard): the others still go out
                 self.stats.errors += 1
                 log.exception("error handling the outputs of an input on %s", item.key)
 
-    def _handle_result(self, item: _Input, published: list[Published]) -> None:
-        if "/sensor/" in item.key:
-            gap = self.seq.see(item.key, item.data)
-            if gap is not None:
-                log.warning("%d samples lost on %s (seq %d to %d%s)", gap.lost, gap.key, gap.after, gap.before,
-                            f", {gap.shed} more shed here" if gap.shed else "")
-        if self.rerun is not None and any(type(p.output) is Estimate for p in published):
-            self._log_sample(item)
+    def _handle_result(self, item: _Input, published: list[Published], sample: SensorSample | None) -> None:
+        """Publish, log and record the outputs of one input (``sample``: the input as the ingest parsed
+        it, given when there is a Rerun logger to draw it)."""
+        if sample is not None and any(type(p.output) is Estimate for p in published):
+            self._log_sample(item, sample)
         self._publish(published)
         if self.recorder is not None:
             t = published[0].output.t if published else None
@@ -439,10 +450,9 @@ class Daemon:
         if highest and not self._seqs.cover(highest):
             self.stats.seq_reservation_failures += 1
 
-    def _log_sample(self, item: _Input) -> None:
+    def _log_sample(self, item: _Input, sample: SensorSample) -> None:
         parts = parse_topic(item.key)
-        sample = parse_sample(item.data)
-        if parts is not None and parts.sensor is not None and isinstance(sample, SensorSample):
+        if parts is not None and parts.sensor is not None:
             assert self.rerun is not None
             self.rerun.log_sample(parts.vehicle, parts.sensor, sample)
 
@@ -564,7 +574,7 @@ class Daemon:
             "accepted": engine.accepted,
             "rejected": engine.rejected,
             "rejected_by_code": {str(code): n for code, n in sorted(engine.by_code.items())},
-            "lost_samples": self.seq.lost,
+            "lost_samples": self.ingest.stats.lost_samples,
             "errors": self.stats.errors,
             "unroutable": self.stats.unroutable,
             "queue_depth": len(self._inbox),
