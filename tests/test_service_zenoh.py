@@ -321,6 +321,46 @@ def test_recording_holds_inputs_and_outputs(endpoint: str, tmp_path: Path) -> No
     assert wire_contract_problems(path, tmp_path / "replayed.mcap") == []
 
 
+class _DrawnSamples:
+    """Stands in for the Rerun logger: keeps what the daemon draws."""
+
+    def __init__(self) -> None:
+        self.samples: list[tuple[str, str, SensorSample]] = []
+        self.outputs = 0
+
+    def log_sample(self, vehicle: str, sensor: str, sample: SensorSample) -> None:
+        self.samples.append((vehicle, sensor, sample))
+
+    def log_outputs(self, outputs: list[Any]) -> None:
+        self.outputs += len(outputs)
+
+    def maybe_send(self) -> None:
+        pass
+
+    def flush(self) -> None:
+        pass
+
+
+def test_rerun_draws_each_estimated_sample_as_the_ingest_parsed_it(endpoint: str, monkeypatch) -> None:
+    from adaptnav.wire import ingest
+
+    parsed: list[bytes] = []
+    parse_sample = ingest.parse_sample
+    monkeypatch.setattr(ingest, "parse_sample", lambda data, limit: parsed.append(data) or parse_sample(data, limit))
+    drawn = _DrawnSamples()
+    payloads = [b'{"t":1.0,"kind":"position","value":[2.0],"seq":7}', b'{"t":2.0,"kind":"position","value":[3.0]}',
+                b"junk", b'{"t":0.5,"kind":"position","value":[4.0]}']  # the last one goes back in time
+    with Daemon(Engine(), endpoint, rerun=drawn) as daemon, Listener(endpoint) as tool:  # type: ignore[arg-type]
+        for payload in payloads:
+            tool.session.put("adaptnav/v1/sensor/gps", payload)
+        tool.wait_for(lambda: len(tool.events("input_rejected")) == 2)
+        assert daemon.stats.errors == 0
+    assert drawn.samples == [("v1", "gps", SensorSample(1.0, "position", (2.0,), seq=7)),
+                             ("v1", "gps", SensorSample(2.0, "position", (3.0,)))]
+    assert parsed == payloads  # each payload decoded once, by the ingest
+    assert drawn.outputs >= 4  # two estimates and two rejections at least
+
+
 def test_extreme_times_never_put_nan_on_the_wire_nor_stop_the_worker(endpoint: str, tmp_path: Path) -> None:
     path = tmp_path / "extreme.mcap"
     extreme = [-5.0, 1e30]  # a time before the epoch, then an absurd jump
