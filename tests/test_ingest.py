@@ -3,7 +3,8 @@
 import json
 
 from adaptnav.config import EngineConfig
-from adaptnav.wire.ingest import MAX_PREFIXES, MAX_ROUTES, Ingest
+from adaptnav.types import SensorSample
+from adaptnav.wire.ingest import MAX_PREFIXES, MAX_ROUTES, Ingest, ParsedSample
 
 SAMPLE = b'{"t":%d,"kind":"position","value":[1.5]}'
 
@@ -106,9 +107,9 @@ def test_the_samples_as_parsed_are_handed_back_one_per_message():
     ingest = Ingest()
     samples = []
     ingest.receive_many([("adaptnav/v1/sensor/gps", _seq_sample(10, 3), 0), ("adaptnav/v1/truth", b"{}", 0),
-                         ("adaptnav/v1/sensor/gps", b"junk", 0), ("adaptnav/v1/command", b'{"type":"reset"}', 0)],
-                        samples)
-    assert [None if s is None else (s.t, s.value, s.seq) for s in samples] == [(10.0, (1.5,), 3), None, None, None]
+                         ("adaptnav/v1/sensor/gps", b"junk", 0), ("adaptnav/v1/command", b'{"type":"reset"}', 0),
+                         ("adaptnav/v 1/sensor/gps", _seq_sample(11, 4), 0)], samples)
+    assert samples == [ParsedSample("v1", "gps", SensorSample(10.0, "position", (1.5,), seq=3)), None, None, None, None]
 
 
 def test_a_vehicle_touched_after_a_restore_is_released_when_idle():

@@ -90,6 +90,14 @@ class IngestStats:
     """Idle vehicles released."""
 
 
+class ParsedSample(NamedTuple):
+    """A well-formed sensor sample as the ingest parsed it, with the vehicle and sensor of its key."""
+
+    vehicle: str
+    sensor: str
+    sample: SensorSample
+
+
 class _Route(NamedTuple):
     """Where one input key goes."""
 
@@ -202,12 +210,13 @@ class Ingest:
         return self.receive_many([(key, data, receive_ns)])[0]
 
     def receive_many(self, messages: Iterable[tuple[str, bytes, int]],
-                     samples: list[SensorSample | None] | None = None) -> list[list[Published]]:
+                     samples: list[ParsedSample | None] | None = None) -> list[list[Published]]:
         """Several input messages at once, in order: all parsed, then all fed, then all encoded (each
         phase runs with its code and data warm in the caches). One list of outputs per message.
 
-        ``samples``, when given, gets one entry per message: the sample as parsed when the message is a
-        well-formed sensor sample, else None (so that a caller need not parse a payload again)."""
+        ``samples``, when given, gets one entry per message: the sample as parsed, with its vehicle and
+        sensor, when the message is a well-formed sensor sample on a well-named key, else None (so that a
+        caller need not parse a payload or its key again)."""
         stats = self.stats
         parsed = []
         for key, data, receive_ns in messages:
@@ -230,7 +239,8 @@ class Ingest:
                 item = Rejection(Code.INTERNAL_ERROR, f"the parser failed ({_failure(exc, key)})")
             parsed.append((route, receive_ns, item))
             if samples is not None:
-                samples.append(item if type(item) is SensorSample else None)
+                samples.append(ParsedSample(route.vehicle, route.sensor, item)  # type: ignore[arg-type]
+                               if type(item) is SensorSample and route.bad_name is None else None)
         fed = []
         for entry in parsed:
             if entry is None:

@@ -74,8 +74,8 @@ from adaptnav.io.zenoh.health import HealthMonitor, health_line
 from adaptnav.io.zenoh.inbox import Inbox
 from adaptnav.io.zenoh.partition import daemon_name, service_key, vehicle_chunks
 from adaptnav.io.zenoh.security import SecuritySettings, daemon_zenoh_id
-from adaptnav.types import Code, Estimate, Event, EventType, SensorSample
-from adaptnav.wire.ingest import Ingest, Published
+from adaptnav.types import Code, Estimate, Event, EventType
+from adaptnav.wire.ingest import Ingest, ParsedSample, Published
 from adaptnav.wire.keys import parse_topic, topic
 from adaptnav.wire.parse import sample_seq
 
@@ -412,7 +412,7 @@ class Daemon:
             for key, seqs in excused.items():
                 ingest.shed(key, seqs)
         lost_before = ingest.stats.lost_samples
-        samples: list[SensorSample | None] | None = None if self.rerun is None else []
+        samples: list[ParsedSample | None] | None = None if self.rerun is None else []
         results = ingest.receive_many([(i.key, i.data, i.receive_ns) for i in run], samples)
         if ingest.stats.lost_samples != lost_before:
             _log_seq_gaps(run, results)
@@ -425,11 +425,12 @@ class Daemon:
                 self.stats.errors += 1
                 log.exception("error handling the outputs of an input on %s", item.key)
 
-    def _handle_result(self, item: _Input, published: list[Published], sample: SensorSample | None) -> None:
-        """Publish, log and record the outputs of one input (``sample``: the input as the ingest parsed
+    def _handle_result(self, item: _Input, published: list[Published], parsed: ParsedSample | None) -> None:
+        """Publish, log and record the outputs of one input (``parsed``: the input as the ingest parsed
         it, given when there is a Rerun logger to draw it)."""
-        if sample is not None and any(type(p.output) is Estimate for p in published):
-            self._log_sample(item, sample)
+        if parsed is not None and any(type(p.output) is Estimate for p in published):
+            assert self.rerun is not None
+            self.rerun.log_sample(*parsed)
         self._publish(published)
         if self.recorder is not None:
             t = published[0].output.t if published else None
@@ -449,12 +450,6 @@ class Daemon:
         assert self._seqs is not None
         if highest and not self._seqs.cover(highest):
             self.stats.seq_reservation_failures += 1
-
-    def _log_sample(self, item: _Input, sample: SensorSample) -> None:
-        parts = parse_topic(item.key)
-        if parts is not None and parts.sensor is not None:
-            assert self.rerun is not None
-            self.rerun.log_sample(parts.vehicle, parts.sensor, sample)
 
     def _handle_query(self, query: zenoh.Query) -> None:
         """Reply with the state of each vehicle the query names.
@@ -486,10 +481,14 @@ class Daemon:
             query.drop()
 
     def _publish(self, published: list[Published]) -> None:
+        publishers = self._publishers
         for p in published:
             try:
-                if p.key in self._publishers or p.output.vehicle in self.engine.vehicles:
-                    self._publisher(p.key).put(p.payload)
+                publisher = publishers.get(p.key)
+                if publisher is None and p.output.vehicle in self.engine.vehicles:
+                    publisher = self._publisher(p.key)
+                if publisher is not None:
+                    publisher.put(p.payload)
                 else:  # a rejection for a vehicle that does not exist: no publisher kept for it
                     assert self._session is not None
                     self._session.put(p.key, p.payload, encoding=zenoh.Encoding.APPLICATION_JSON,
