@@ -92,6 +92,8 @@ def test_health_is_published_logged_and_queryable(caplog: pytest.LogCaptureFixtu
     latency = next(p["latency_ms"] for p in published if p["latency_ms"])
     assert 0 < latency["p50"] <= latency["p99"] < 1000
     assert any("health:" in r.getMessage() and "lost 5" in r.getMessage() for r in caplog.records)
+    warned = [r.getMessage() for r in caplog.records if "samples lost" in r.getMessage()]
+    assert warned == ["5 samples lost on adaptnav/v1/sensor/gps (seq 9 to 15)"]
 
 
 def _sensor_process(endpoint: str, sensor: str) -> subprocess.Popen[str]:

@@ -35,7 +35,7 @@ from adaptnav.wire.encode import (
     encode_truth,
 )
 from adaptnav.wire.keys import TopicParts, parse_topic, topic
-from adaptnav.wire.parse import Rejection, parse_command, parse_sample
+from adaptnav.wire.parse import Rejection, parse_command, parse_sample, sample_seq
 from adaptnav.wire.schema import (
     MESSAGE_MODELS,
     decode_estimate,
@@ -222,6 +222,33 @@ def test_samples_round_trip_and_omit_unset_optional_fields(sample):
     data = encode_sample(sample)
     assert parse_sample(data) == sample
     assert (b'"seq"' in data) == (sample.seq is not None) and (b'"std"' in data) == (sample.std is not None)
+
+
+def _utf8_json(data: object) -> bool:
+    """Whether ``data`` is bytes of JSON in UTF-8 (no byte order mark)."""
+    if not isinstance(data, bytes):
+        return False
+    try:
+        json.loads(data.decode("utf-8"))
+    except (UnicodeError, ValueError):
+        return False
+    return True
+
+
+def test_the_seq_of_a_shed_sample_is_read_by_the_parsers_rule():
+    assert sample_seq(b'{"t":1,"kind":"position","value":[1],"seq":12}') == 12
+    for payload in (b'{"seq":-1}', b'{"seq":1.0}', b'{"seq":true}', b'{"seq":"4"}', b'{"seq":%d}' % 2**63,
+                    b'{"t":1}', b"not json", b"[12]", b'{"seq":12'):
+        assert sample_seq(payload) is None, payload
+    rng = random.Random(11)
+    compared = 0
+    for _ in range(20000):
+        data = _random_sample_payload(rng)
+        sample = parse_sample(bytes(data) if isinstance(data, bytearray) else data)
+        if isinstance(sample, SensorSample) and _utf8_json(data):  # (shed payloads are read as UTF-8 only)
+            assert sample_seq(data) == sample.seq, data
+            compared += sample.seq is not None
+    assert compared > 60
 
 
 def test_commands_and_truth_round_trip():
