@@ -36,9 +36,9 @@ def test_an_overloaded_daemon_sheds_with_a_count_and_loses_nothing_silently() ->
     daemon = Daemon(Engine(), endpoint, queue_size=100, options=DaemonOptions(health_interval_s=None))
     receive_many = daemon.ingest.receive_many
 
-    def stalling(messages):  # each batch costs 1.2 s: longer than the 1 s link lease
+    def stalling(*args):  # each batch costs 1.2 s: longer than the 1 s link lease
         time.sleep(1.2)
-        return receive_many(messages)
+        return receive_many(*args)
 
     daemon.ingest.receive_many = stalling  # type: ignore[method-assign]
     estimates: list[int] = []
