@@ -43,7 +43,7 @@ _ABSENT = msgspec.Raw()
 class _Sample(msgspec.Struct):
     t: float
     kind: str
-    value: Annotated[list[float], Meta(min_length=1)] | float
+    value: Annotated[tuple[float, ...], Meta(min_length=1)] | float
     seq: msgspec.Raw = _ABSENT
     std: msgspec.Raw = _ABSENT
 
@@ -167,7 +167,8 @@ def _as_bytes(data: bytes | str) -> bytes:
 
 def parse_sample(data: bytes, max_bytes: int = MAX_PAYLOAD_BYTES) -> SensorSample | Rejection:
     """Validate one SensorSample payload (stateless checks only)."""
-    data = _as_bytes(data)
+    if type(data) is not bytes:  # (the usual bytes skip the call)
+        data = _as_bytes(data)
     if len(data) > max_bytes:
         return Rejection(Code.TOO_LARGE, f"payload of {len(data)} bytes, limit {max_bytes}")
     try:
@@ -179,7 +180,8 @@ def parse_sample(data: bytes, max_bytes: int = MAX_PAYLOAD_BYTES) -> SensorSampl
     if m.kind not in _KINDS:
         return Rejection(Code.UNKNOWN_KIND, f"unknown kind '{_show(m.kind)}'", m.t)
     value = m.value
-    value = tuple(value) if type(value) is list else (value,)
+    if type(value) is not tuple:
+        value = (value,)
     seq, std = m.seq, m.std
     return SensorSample(m.t, m.kind, value, _hint_seq(seq) if seq else None,
                         _hint_std(std, len(value)) if std else None)
