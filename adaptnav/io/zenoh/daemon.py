@@ -53,7 +53,7 @@ import threading
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import zenoh
 
@@ -121,9 +121,10 @@ def _mcap_time_ns(t: float | None, fallback_ns: int) -> int:
     return seconds_to_ns(t) if t is not None and 0.0 <= t < _MAX_MCAP_S else fallback_ns
 
 
-@dataclass(frozen=True, slots=True)
-class _Input:
-    """A sensor sample or command as it came off the wire."""
+class _Input(NamedTuple):
+    """A sensor sample or command as it came off the wire: the ``(key, data, receive_ns)`` that
+    :meth:`Ingest.receive_many` takes (a run of them goes to it as it is; a tuple is also made in half
+    the time of a frozen dataclass on Zenoh's thread)."""
 
     key: str
     data: bytes
@@ -413,7 +414,7 @@ class Daemon:
                 ingest.shed(key, seqs)
         lost_before = ingest.stats.lost_samples
         samples: list[ParsedSample | None] | None = None if self.rerun is None else []
-        results = ingest.receive_many([(i.key, i.data, i.receive_ns) for i in run], samples)
+        results = ingest.receive_many(run, samples)
         if ingest.stats.lost_samples != lost_before:
             _log_seq_gaps(run, results)
         if self._seqs is not None:
