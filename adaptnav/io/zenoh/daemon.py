@@ -104,18 +104,6 @@ def _last_t(envelope: dict[str, Any], vehicle: str) -> float:
     return t if type(t) is float and math.isfinite(t) else 0.0
 
 
-def _log_seq_gaps(run: Sequence[_Input], results: list[list[Published]]) -> None:
-    """A warning for each ``seq_gap`` alarm among the outputs of ``run`` (the ingest tells the gaps)."""
-    for item, published in zip(run, results, strict=True):
-        for p in published:
-            output = p.output
-            if type(output) is Event and output.code == Code.SEQ_GAP and output.evidence is not None:
-                gap = output.evidence
-                shed = gap.get("shed", 0)
-                log.warning("%d samples lost on %s (seq %d to %d%s)", gap["lost"], item.key, gap["after_seq"],
-                            gap["before_seq"], f", {shed} more shed here" if shed else "")
-
-
 def _mcap_time_ns(t: float | None, fallback_ns: int) -> int:
     """``t`` in ns for an MCAP time field (unsigned), or ``fallback_ns`` when there is no ``t`` that fits."""
     return seconds_to_ns(t) if t is not None and 0.0 <= t < _MAX_MCAP_S else fallback_ns
@@ -143,6 +131,18 @@ class _HealthQuery:
 
 
 _STOP = object()
+
+
+def _log_seq_gaps(run: Sequence[_Input], results: list[list[Published]]) -> None:
+    """A warning for each ``seq_gap`` alarm among the outputs of ``run`` (the ingest tells the gaps)."""
+    for item, published in zip(run, results, strict=True):
+        for p in published:
+            output = p.output
+            if type(output) is Event and output.code == Code.SEQ_GAP and output.evidence is not None:
+                gap = output.evidence
+                shed = gap.get("shed", 0)
+                log.warning("%d samples lost on %s (seq %d to %d%s)", gap["lost"], item.key, gap["after_seq"],
+                            gap["before_seq"], f", {shed} more shed here" if shed else "")
 
 
 @dataclass
@@ -419,9 +419,9 @@ class Daemon:
             _log_seq_gaps(run, results)
         if self._seqs is not None:
             self._reserve_seqs(results)
-        for i, (item, published) in enumerate(zip(run, results, strict=True)):
+        for item, published, parsed in zip(run, results, samples or [None] * len(run), strict=True):
             try:
-                self._handle_result(item, published, None if samples is None else samples[i])
+                self._handle_result(item, published, parsed)
             except Exception:  # one input's trouble (a recorder, a dashboard): the others still go out
                 self.stats.errors += 1
                 log.exception("error handling the outputs of an input on %s", item.key)
