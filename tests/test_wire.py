@@ -35,7 +35,7 @@ from adaptnav.wire.encode import (
     encode_truth,
 )
 from adaptnav.wire.keys import TopicParts, parse_topic, topic
-from adaptnav.wire.parse import Rejection, parse_command, parse_sample
+from adaptnav.wire.parse import Rejection, parse_command, parse_sample, sample_seq
 from adaptnav.wire.schema import (
     MESSAGE_MODELS,
     decode_estimate,
@@ -222,6 +222,33 @@ def test_samples_round_trip_and_omit_unset_optional_fields(sample):
     data = encode_sample(sample)
     assert parse_sample(data) == sample
     assert (b'"seq"' in data) == (sample.seq is not None) and (b'"std"' in data) == (sample.std is not None)
+
+
+def _utf8_json(data: object) -> bool:
+    """Whether ``data`` is bytes of JSON in UTF-8 (no byte order mark)."""
+    if not isinstance(data, bytes):
+        return False
+    try:
+        json.loads(data.decode("utf-8"))
+    except (UnicodeError, ValueError):
+        return False
+    return True
+
+
+def test_the_seq_of_a_shed_sample_is_read_by_the_parsers_rule():
+    assert sample_seq(b'{"t":1,"kind":"position","value":[1],"seq":12}') == 12
+    for payload in (b'{"seq":-1}', b'{"seq":1.0}', b'{"seq":true}', b'{"seq":"4"}', b'{"seq":%d}' % 2**63,
+                    b'{"t":1}', b"not json", b"[12]", b'{"seq":12'):
+        assert sample_seq(payload) is None, payload
+    rng = random.Random(11)
+    compared = 0
+    for _ in range(20000):
+        data = _random_sample_payload(rng)
+        sample = parse_sample(bytes(data) if isinstance(data, bytearray) else data)
+        if isinstance(sample, SensorSample) and _utf8_json(data):  # (shed payloads are read as UTF-8 only)
+            assert sample_seq(data) == sample.seq, data
+            compared += sample.seq is not None
+    assert compared > 60
 
 
 def test_commands_and_truth_round_trip():
@@ -540,6 +567,69 @@ def test_estimate_payloads_hold_the_json_encoders_values_for_random_estimates():
         assert _same_payload(ours, reference), e
         outcomes[type(ours).__name__] += 1
     assert outcomes["bytes"] > 10000 and outcomes["type"] > 1000  # both well-formed and refused ones
+
+
+def _reference_with_extras(e):
+    """An Estimate payload with optional fields as the JSON encoder writes it, refusing any non-finite
+    number wherever it is nested (the reference)."""
+    required = json.loads(_json_estimate(e))
+    return json.dumps({**required, **e.extras}, separators=(",", ":"), allow_nan=False).encode()
+
+
+def _random_extras(rng):
+    def leaf():
+        if rng.random() < 0.03:
+            return rng.choice([NAN, INF, -INF, np.float64(NAN)])
+        return rng.choice([_random_float(rng), None, rng.randint(0, 9), "null", True])
+
+    def nested(depth):
+        if depth == 0 or rng.random() < 0.4:
+            return leaf()
+        if rng.random() < 0.5:
+            return [nested(depth - 1) for _ in range(rng.randint(0, 3))]
+        return {f"k{i}": nested(depth - 1) for i in range(rng.randint(0, 3))}
+
+    return {name: nested(3) for name in rng.sample(["budget", "self_check", "time_to_tolerance", "cov"],
+                                                    rng.randint(1, 3))}
+
+
+def test_estimate_optional_fields_are_written_as_the_json_encoder_does_and_never_non_finite():
+    rng = random.Random(7)
+    outcomes = Counter()
+    for _ in range(5000):
+        e = EST._replace(extras=_random_extras(rng))
+        ours, reference = _outcome(encode_estimate, e), _outcome(_reference_with_extras, e)
+        assert _same_payload(ours, reference), e
+        outcomes[type(ours).__name__ if isinstance(ours, bytes) else ours.__name__] += 1
+        if isinstance(ours, bytes):
+            outcomes["with null"] += b"null" in ours
+    assert outcomes["bytes"] > 1000 and outcomes["ValueError"] > 300 and outcomes["with null"] > 500, outcomes
+
+
+@pytest.mark.parametrize("extras", [
+    {"budget": {"fluctuation": [0.5, NAN]}},
+    {"self_check": [1.0, INF]},
+    {"time_to_tolerance": [None, -INF]},  # next to a null that is meant
+    {"deep": [[[{"x": NAN}]]]},
+])
+def test_a_non_finite_optional_field_is_refused(extras):
+    with pytest.raises(ValueError, match="non-finite optional field"):
+        encode_estimate(EST._replace(extras=extras))
+
+
+def test_a_null_optional_field_is_written_as_null():
+    payload = encode_estimate(EST._replace(extras={"time_to_tolerance": [None, 2.5]}))
+    assert payload.endswith(b',"mode":"normal","time_to_tolerance":[null,2.5]}')
+
+
+def test_an_estimate_that_cannot_be_encoded_is_counted_and_not_published():
+    from adaptnav.wire.ingest import Ingest
+
+    ingest = Ingest(prefix="adaptnav")
+    outputs = [EST._replace(extras={"budget": [NAN]}), EST._replace(var_velocity=(NAN, 0.0)), EST]
+    published = ingest.encode_for("adaptnav", "v1", outputs)
+    assert [p.payload for p in published] == [encode_estimate(EST)]
+    assert ingest.stats.unpublishable == 2 and ingest.stats.estimates == 1
 
 
 class _Name(str):

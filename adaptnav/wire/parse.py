@@ -43,7 +43,7 @@ _ABSENT = msgspec.Raw()
 class _Sample(msgspec.Struct):
     t: float
     kind: str
-    value: Annotated[list[float], Meta(min_length=1)] | float
+    value: Annotated[tuple[float, ...], Meta(min_length=1)] | float
     seq: msgspec.Raw = _ABSENT
     std: msgspec.Raw = _ABSENT
 
@@ -58,9 +58,14 @@ class _Time(msgspec.Struct):
     t: Any = None
 
 
+class _Seq(msgspec.Struct):
+    seq: msgspec.Raw = _ABSENT
+
+
 _decode_sample = msgspec.json.Decoder(_Sample).decode
 _decode_command = msgspec.json.Decoder(_Command).decode
 _decode_time = msgspec.json.Decoder(_Time).decode
+_decode_seq = msgspec.json.Decoder(_Seq).decode
 _KINDS = frozenset(SENSOR_KINDS)
 _WHERE = re.compile(r" - at `\$\.?(?P<field>[A-Za-z_]*)")
 
@@ -162,7 +167,8 @@ def _as_bytes(data: bytes | str) -> bytes:
 
 def parse_sample(data: bytes, max_bytes: int = MAX_PAYLOAD_BYTES) -> SensorSample | Rejection:
     """Validate one SensorSample payload (stateless checks only)."""
-    data = _as_bytes(data)
+    if type(data) is not bytes:  # (the usual bytes skip the call)
+        data = _as_bytes(data)
     if len(data) > max_bytes:
         return Rejection(Code.TOO_LARGE, f"payload of {len(data)} bytes, limit {max_bytes}")
     try:
@@ -174,7 +180,8 @@ def parse_sample(data: bytes, max_bytes: int = MAX_PAYLOAD_BYTES) -> SensorSampl
     if m.kind not in _KINDS:
         return Rejection(Code.UNKNOWN_KIND, f"unknown kind '{_show(m.kind)}'", m.t)
     value = m.value
-    value = tuple(value) if type(value) is list else (value,)
+    if type(value) is not tuple:
+        value = (value,)
     seq, std = m.seq, m.std
     return SensorSample(m.t, m.kind, value, _hint_seq(seq) if seq else None,
                         _hint_std(std, len(value)) if std else None)
@@ -194,6 +201,16 @@ _MAX_SEQ = 2**63 - 1
 def _hint_seq(raw: msgspec.Raw) -> int | None:
     seq = _hint(raw)
     return seq if type(seq) is int and 0 <= seq <= _MAX_SEQ else None
+
+
+def sample_seq(data: bytes) -> int | None:
+    """The ``seq`` of a sample payload that is not parsed otherwise (one the daemon sheds), by the rule
+    of :func:`parse_sample`; None if it has no usable one. Only that field is read."""
+    try:
+        seq = _decode_seq(data).seq
+    except (msgspec.MsgspecError, RecursionError):
+        return None
+    return _hint_seq(seq) if seq else None
 
 
 def _hint_std(raw: msgspec.Raw, axes: int) -> tuple[float, ...] | None:
