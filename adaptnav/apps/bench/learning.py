@@ -58,6 +58,8 @@ class LearningCost:
     stall: float
     """longest single Engine.feed with learning on, s"""
     stall_p999: float
+    learned: dict[str, tuple[float, float, float]]
+    """sensor -> (learned sigma2, its SE, the truth)"""
 
     @property
     def ratio(self) -> float:
@@ -71,8 +73,9 @@ def scenario(name: str, quick: bool = False) -> Scenario:
     return Scenario.model_validate(spec)
 
 
-def _stalls(path: Path, config: EngineConfig) -> np.ndarray:
-    """Seconds each sample spent in ``Engine.feed``, in order."""
+def _stalls(path: Path, config: EngineConfig) -> tuple[np.ndarray, dict[str, tuple[float, float]]]:
+    """Seconds each sample spent in ``Engine.feed``, in order, and each sensor's learned white level
+    at the end with its standard error (first axis)."""
     from adaptnav.engine import Engine
     from adaptnav.io.mcap.recording import read_recording
     from adaptnav.wire.parse import parse_sample
@@ -87,7 +90,13 @@ def _stalls(path: Path, config: EngineConfig) -> np.ndarray:
         t0 = time.perf_counter()
         engine.feed(parts[-3], parts[-1], sample, m.log_time_ns * 1e-9)
         out.append(time.perf_counter() - t0)
-    return np.array(out)
+    learned = {}
+    for vehicle in engine.vehicles.values():
+        params = vehicle.params
+        for name, per_axis in params.sensors.items():
+            se = params.se.get((name, "sigma2"), (0.0,))
+            learned[name] = (per_axis[0].sigma2, se[0] if se else 0.0)
+    return np.array(out), learned
 
 
 def measure(name: str, repeat: int = 3, quick: bool = False) -> LearningCost:
@@ -112,9 +121,11 @@ def measure(name: str, repeat: int = 3, quick: bool = False) -> LearningCost:
                 stats = replay(rec, Path(tmp) / "out.mcap", config)
                 best[role] = min(best[role], time.perf_counter() - t0)
                 samples = stats.samples
-        stalls = _stalls(rec, configs["default"])
+        stalls, learned = _stalls(rec, configs["default"])
+    truth = {s.name: s.sigma2 for v in sc.vehicles for s in v.sensors}
     return LearningCost(name, samples, samples / best["fixed"], samples / best["default"], float(stalls.max()),
-                        float(np.quantile(stalls, 0.999)))
+                        float(np.quantile(stalls, 0.999)),
+                        {k: (*v, truth[k]) for k, v in learned.items() if k in truth})
 
 
 def print_costs(costs: list[LearningCost]) -> None:
@@ -125,6 +136,10 @@ def print_costs(costs: list[LearningCost]) -> None:
     for c in costs:
         print(f"{c.stream:12s} {c.samples:8d} {c.fixed:9.0f} {c.default:10.0f} {c.ratio:6.2f} "
               f"{1e3 * c.stall:9.1f} {1e3 * c.stall_p999:9.2f}")
+    print("learned white levels at the end (sigma2 +- SE, the truth):")
+    for c in costs:
+        print(f"  {c.stream}: " + ", ".join(f"{k} {v:.3g} +- {se:.2g} ({t:.3g})"
+                                            for k, (v, se, t) in sorted(c.learned.items())))
     print(f"targets: ratio >= {RATIO_TARGET} on both; accel_pair >= {RATE_TARGET:.0f} samples/s with learning; "
           f"no sample stalls more than {1e3 * STALL_TARGET_S:.0f} ms")
     for c in costs:

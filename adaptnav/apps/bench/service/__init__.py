@@ -95,13 +95,16 @@ def _wait_quiet(listener: EstimateListener, expected: int, timeout: float) -> No
         time.sleep(0.1)
 
 
-def _daemons(count: int, state: Path | None = None) -> tuple[list[DaemonProcess], list[str], list[str]]:
+def _daemons(count: int, state: Path | None = None, config: Path | None = None
+             ) -> tuple[list[DaemonProcess], list[str], list[str]]:
     """Started daemons, the endpoint of each, and each one's vehicle-name prefix. Two daemons split the
-    fleet by name (``e-*``, ``w-*``), the second linked to the first, each trusting the other."""
+    fleet by name (``e-*``, ``w-*``), the second linked to the first, each trusting the other. ``config``:
+    a configuration file for a single daemon."""
     extra = ["--health-interval", "5"] + (["--state-dir", str(state)] if state else ["--no-state"])
     if count == 1:
         endpoint = free_endpoint()
-        return [DaemonProcess(endpoint, *extra).start()], [endpoint], ["v"]
+        files = ["--config", str(config)] if config is not None else []
+        return [DaemonProcess(endpoint, *extra, *files).start()], [endpoint], ["v"]
     east, west = free_endpoint(), free_endpoint()
     trust = {peer: _TRUST_DIR / f"trust-{peer}-{os.getpid()}.toml" for peer in ("east", "west")}
     for peer, path in trust.items():
@@ -118,11 +121,12 @@ _TRUST_DIR = Path(_TRUST.name)
 
 
 def run_load(vehicles: int, duration: float, daemons: int = 1, publishers: int = 1,
-             snapshots: bool = False) -> LoadResult:
+             snapshots: bool = False, config: Path | None = None) -> LoadResult:
     """``vehicles`` x 3 sensors x 100 Hz for ``duration`` s through ``daemons`` daemons (with snapshots
-    every 5 s into a temporary state directory when ``snapshots``)."""
+    every 5 s into a temporary state directory when ``snapshots``; ``config``: one daemon's
+    configuration file)."""
     state = workdir() if snapshots else None
-    procs, endpoints, prefixes = _daemons(daemons, Path(state.name) if state else None)
+    procs, endpoints, prefixes = _daemons(daemons, Path(state.name) if state else None, config)
     listener = EstimateListener(endpoints[0])
     try:
         with workdir() as tmp:
@@ -348,6 +352,13 @@ def run(args: argparse.Namespace) -> int:
     print("\n1. sustained load: 10 vehicles x 3 sensors x 100 Hz (3000 samples/s)")
     load = run_load(10, 10.0 if quick else 60.0)
     _print_load(load)
+    with workdir() as tmp:
+        shipped = Path(tmp) / "adaptnav.toml"
+        shipped.write_text("[engine]\n" + "".join(f'{role} = "{name}"\n' for role, name in ADAPTIVE_ROLES.items()))
+        learning = run_load(10, 10.0 if quick else 60.0, config=shipped)
+    print(f"  the same with the roles services/adaptnav.toml names ({roles}), every vehicle learning from "
+          "its first sample (a cold start):")
+    _print_load(learning)
     snap = run_load(10, 10.0 if quick else 30.0, snapshots=True)
     _print_load(snap)
     print(f"  with snapshots every 5 s (the default): each stops the worker {snap.snapshot_pause_ms:.0f} ms (the "
