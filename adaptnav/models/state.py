@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.types import ParamReport, ParamValue
@@ -113,6 +114,12 @@ class ParamState:
 
     def report(self, vehicle: str, t: float) -> ParamReport:
         """The parameters in use as a wire-v1 ParamReport."""
+        motion, sensors, source = self._report_parts
+        return ParamReport(vehicle, t, motion, sensors, source=source)
+
+    @cached_property
+    def _report_parts(self) -> tuple[dict[str, ParamValue], dict[str, dict[str, ParamValue]], str]:
+        """What every report of these (immutable) values holds, made once."""
         names = MOTION_NAMES + (ACCELERATION_NAMES if self.motion[0].has_acceleration else ())
         motion = {name: self._value(MOTION, name, tuple(getattr(m, name) for m in self.motion)) for name in names}
         sensors = {
@@ -120,4 +127,4 @@ class ParamState:
                      for name in SENSOR_NAMES}
             for sensor, per_axis in self.sensors.items()
         }
-        return ParamReport(vehicle, t, motion, sensors, source=self.source())
+        return motion, sensors, self.source()
