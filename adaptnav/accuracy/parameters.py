@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adaptnav.filters.discretize import SharedTables, StepTable, model_key, van_loan
+from adaptnav.filters.discretize import SharedTables, StepTable, model_key, read_only, van_loan
 from adaptnav.models.assembly import assemble
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.models.state import MOTION
@@ -194,4 +194,4 @@ class StepDerivatives:
     @staticmethod
     def _finish(step: DerivedStep) -> tuple[np.ndarray, ...]:
         Phi, Qd, dPhi, dQd = step
-        return Phi, np.ascontiguousarray(Phi.T), 0.5 * (Qd + Qd.T), dPhi, dQd
+        return read_only(Phi.copy(), np.ascontiguousarray(Phi.T), 0.5 * (Qd + Qd.T), dPhi.copy(), dQd.copy())

@@ -119,7 +119,14 @@ def compose_steps(first: tuple[np.ndarray, np.ndarray], second: tuple[np.ndarray
 
 def _finish(step: tuple[np.ndarray, np.ndarray]) -> Step:
     Phi, Qd = step
-    return Phi, np.ascontiguousarray(Phi.T), 0.5 * (Qd + Qd.T)
+    return read_only(Phi.copy(), np.ascontiguousarray(Phi.T), 0.5 * (Qd + Qd.T))
+
+
+def read_only(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The arrays, made read-only: a step is shared by every filter of its model."""
+    for a in arrays:
+        a.setflags(write=False)
+    return arrays
 
 
 def model_key(*arrays: np.ndarray) -> tuple:

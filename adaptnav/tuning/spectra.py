@@ -31,7 +31,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from adaptnav.filters.discretize import van_loan
+from adaptnav.filters.discretize import read_only, van_loan
 
 
 class Channel(NamedTuple):
@@ -112,7 +112,7 @@ def motion_cell_model(beta: float, T: float, points: tuple[tuple[tuple[float, ..
     Qc[0, 0] = 1.0
     if not points:
         Phi, Qd = van_loan(F, Qc, T)
-        return _frozen(Phi[:, 0].copy(), Qd)
+        return read_only(Phi[:, 0].copy(), Qd)
     n = 3 + len(points)
     instants: dict[float, list[tuple[int, int, float]]] = {}
     for k, (times, weight, source) in enumerate(points):
@@ -141,13 +141,7 @@ def motion_cell_model(beta: float, T: float, points: tuple[tuple[tuple[float, ..
             cov[target] += w * cov[source]
             cov[:, target] += w * cov[:, source]
         t = t_next
-    return _frozen(mean, 0.5 * (cov + cov.T))
-
-
-def _frozen(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
-    for a in arrays:
-        a.setflags(write=False)
-    return arrays
+    return read_only(mean, 0.5 * (cov + cov.T))
 
 
 def motion_unit_spectrum(channels: Sequence[Channel], beta: float, T: float, omega: np.ndarray) -> np.ndarray:
