@@ -6,18 +6,24 @@ named topic are malformed), and a few more (log times, seq, prefix). :data:`WIRE
 checker where a checkout has it beside the repository.
 """
 
+import atexit
+import functools
 import json
 import math
 import re
+import shutil
+import tempfile
 from collections import Counter, defaultdict
 from pathlib import Path
 
+import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
 from adaptnav.apps.simulate import write_simulation
 from adaptnav.io.mcap.recording import RecordingWriter, seconds_to_ns
 from adaptnav.sim import load_scenario, simulate
+from adaptnav.sim.simulator import Simulation
 
 REPO = Path(__file__).resolve().parents[1]
 WIRE_CHECK = REPO.parent / "shared" / "tools" / "wire_check.py"
@@ -181,11 +187,48 @@ SALT = [
 ]
 
 
+def scenario_group(name: str) -> pytest.MarkDecorator:
+    """The pytest-xdist group of a built-in scenario's golden, contract and restore tests: under
+    ``--dist loadgroup`` one worker runs them all, so :func:`simulated` and :func:`record_scenario`
+    do the scenario's simulation and recordings once."""
+    return pytest.mark.xdist_group(f"scenario-{name}")
+
+
+@functools.cache
+def simulated(name: str, seed: int = 3) -> Simulation:
+    """``simulate(load_scenario(name), seed)``, computed once per test process: the golden, contract and
+    restore tests of a built-in scenario all start from its seed-3 run (a simulation is a function of
+    scenario and seed alone, and :meth:`Simulation.messages` makes its messages afresh on every call;
+    the slowest built-ins take seconds to simulate)."""
+    return simulate(load_scenario(name), seed=seed)
+
+
+@functools.cache
+def _recordings() -> Path:
+    """This process's own directory of recorded built-ins (each pytest-xdist worker has its own)."""
+    path = Path(tempfile.mkdtemp(prefix="adaptnav-recordings-"))
+    atexit.register(shutil.rmtree, path, ignore_errors=True)
+    return path
+
+
+@functools.cache
+def _recorded(name: str, salted: bool) -> tuple[Path, int]:
+    path = _recordings() / f"{name}-{'salted' if salted else 'clean'}.mcap"
+    return path, _record(path, name, salted)
+
+
 def record_scenario(path, name: str, salted: bool) -> int:
     """Record a built-in scenario (seed 3) with, if ``salted``, bad messages spread over it; returns
-    how many bad ones."""
+    how many bad ones. Each (scenario, salted) is recorded once per test process and copied to
+    ``path`` (the bytes are those a fresh recording writes: the recording is deterministic)."""
+    recorded, bad = _recorded(name, salted)
+    shutil.copyfile(recorded, path)
+    return bad
+
+
+def _record(path, name: str, salted: bool) -> int:
     scenario = load_scenario(name)
-    sim = simulate(scenario, seed=3)
+    sim = simulated(name)
     bad = 0
     with RecordingWriter(path) as w:
         write_simulation(sim, w)

@@ -7,6 +7,8 @@ three well separated times per run (a Bonferroni bound over all checks keeps the
 below 1 %).
 """
 
+import functools
+
 import numpy as np
 import pytest
 from scipy.stats import chi2
@@ -18,21 +20,41 @@ from adaptnav.sim import load_scenario, simulate
 
 RUNS = 40
 ALPHA = 1e-3
+SHARED = "aircraft_pos_vel"
+"""The scenario whose runs both tests read (the 2-sigma test its first 20): run once, under pytest-xdist
+on one worker (the group below)."""
+_GROUP = pytest.mark.xdist_group("accuracy-calibration-shared-runs")
 
 
 def _band(n: int) -> tuple[float, float]:
     return chi2.ppf(ALPHA / 2, n) / n, chi2.ppf(1 - ALPHA / 2, n) / n
 
 
-@pytest.mark.parametrize("name", ["aircraft_position", "aircraft_pos_vel", "aircraft_pos_vel_ins", "ship"])
+def _run(name: str, seed: int) -> dict:
+    """The tracks against the truth of the ideal engine (the true parameters) on one simulated run."""
+    sim = simulate(load_scenario(name), seed=seed)
+    return run_against_truth(sim.messages(), Engine(sim.engine_config()))
+
+
+@functools.cache
+def _shared_runs() -> tuple[dict, ...]:
+    return tuple(_run(SHARED, seed) for seed in range(1, RUNS + 1))
+
+
+def _runs(name: str):
+    """Runs 1..RUNS of ``name``: those of :data:`SHARED` kept for the 2-sigma test, the others made as
+    they are read."""
+    return _shared_runs() if name == SHARED else (_run(name, seed) for seed in range(1, RUNS + 1))
+
+
+@pytest.mark.parametrize("name", ["aircraft_position", pytest.param(SHARED, marks=_GROUP), "aircraft_pos_vel_ins",
+                                  "ship"])
 def test_predicted_variance_matches_the_monte_carlo_error_variance(name):
     scenario = load_scenario(name)
     times = scenario.duration * np.array([0.3, 0.6, 0.95])
     ratios = {k: [] for k in range(len(times))}
     ratios_v = {k: [] for k in range(len(times))}
-    for seed in range(1, RUNS + 1):
-        sim = simulate(scenario, seed=seed)
-        tracks = run_against_truth(sim.messages(), Engine(sim.engine_config()))
+    for tracks in _runs(name):
         for tr in tracks.values():
             for k, t in enumerate(times):
                 i = int(np.searchsorted(tr.t, t))
@@ -46,12 +68,12 @@ def test_predicted_variance_matches_the_monte_carlo_error_variance(name):
             assert lo < nees < hi, f"{name} {what} at t={times[k]:.0f}: NEES {nees:.3f} not in [{lo:.3f}, {hi:.3f}]"
 
 
+@_GROUP
 def test_two_sigma_band_holds_about_95_percent_of_the_errors():
-    scenario = load_scenario("aircraft_pos_vel")
+    scenario = load_scenario(SHARED)
     errs, vars_ = [], []
-    for seed in range(1, 21):
-        sim = simulate(scenario, seed=seed)
-        for tr in run_against_truth(sim.messages(), Engine(sim.engine_config())).values():
+    for tracks in _shared_runs()[:20]:  # seeds 1-20
+        for tr in tracks.values():
             part = tr.after(scenario.duration / 4)
             errs.append(part.position_error[::50])
             vars_.append(part.var_position[::50])

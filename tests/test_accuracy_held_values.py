@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from accuracy_oracles import actual_error, periodic
+from accuracy_oracles import actual_errors, periodic
 from accuracy_runs import shadow_after_schedule
 
 from adaptnav.accuracy.factors import group_factors, make_plan
@@ -60,12 +60,12 @@ def _truth_ratios() -> np.ndarray:
     def drawn(value: float) -> float:
         return max(value * (1.0 + RELATIVE_SE * rng.standard_normal()), 1e-3 * value)  # the same states
 
-    ratios = []
+    truths = []
     for _ in range(DRAWS):
         motion = HELD_MOTION.replace(C2=drawn(HELD_MOTION.C2))
         sensors = {n: p.replace(sigma2=drawn(p.sigma2), B2=drawn(p.B2)) for n, p in HELD_SENSORS.items()}
-        ratios.append(float(actual_error(assemble(motion, sensors), model, PERIODS, SCHEDULE)[0, 0]) / P)
-    return np.array(ratios)
+        truths.append(assemble(motion, sensors))
+    return actual_errors(truths, [model] * DRAWS, PERIODS, SCHEDULE)[:, 0, 0] / P
 
 
 def test_held_values_add_nothing_and_the_filters_variance_is_calibrated_over_their_spread():

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from accuracy_oracles import actual_error, periodic
+from accuracy_oracles import actual_errors, periodic
 from accuracy_runs import shadow_after_schedule
 from scipy.stats import norm
 
@@ -52,7 +52,7 @@ def _draws() -> tuple[np.ndarray, np.ndarray]:
     def learned(value: float) -> float:
         return max(value * (1.0 + RELATIVE_SE * rng.standard_normal()), 0.1 * value)
 
-    P_ratio, V_ratio = [], []
+    published, models = [], []
     for _ in range(DRAWS):
         motion = TRUE_MOTION.replace(C2=learned(TRUE_MOTION.C2), beta=learned(TRUE_MOTION.beta))
         sensors = {n: p.replace(sigma2=learned(p.sigma2), B2=learned(p.B2)) for n, p in TRUE_SENSORS.items()}
@@ -60,11 +60,11 @@ def _draws() -> tuple[np.ndarray, np.ndarray]:
         for n, p in sensors.items():
             se[n, "sigma2"] = (RELATIVE_SE * p.sigma2,)
             se[n, "B2"] = (RELATIVE_SE * p.B2,)
-        P, V = _published(motion, sensors, se)
-        A = float(actual_error(truth, assemble(motion, sensors), PERIODS, SCHEDULE)[0, 0])
-        P_ratio.append(A / P)
-        V_ratio.append(A / V)
-    return np.array(P_ratio), np.array(V_ratio)
+        published.append(_published(motion, sensors, se))
+        models.append(assemble(motion, sensors))
+    A = actual_errors([truth] * DRAWS, models, PERIODS, SCHEDULE)[:, 0, 0]  # the oracle, all draws at once
+    P, V = np.array(published).T
+    return A / P, A / V
 
 
 def _coverage(ratio: np.ndarray) -> float:

@@ -6,14 +6,14 @@ import subprocess
 import sys
 
 import pytest
-from contract import WIRE_CHECK, record_scenario, wire_contract_problems
+from contract import WIRE_CHECK, record_scenario, scenario_group, wire_contract_problems
 
 from adaptnav.apps.replay import replay
 from adaptnav.sim import builtin_scenarios
 
 
 @pytest.mark.parametrize("salted", [False, True], ids=["clean", "salted"])
-@pytest.mark.parametrize("name", builtin_scenarios())
+@pytest.mark.parametrize("name", [pytest.param(name, marks=scenario_group(name)) for name in builtin_scenarios()])
 def test_replay_meets_the_contract(tmp_path, name, salted):
     inp, out = tmp_path / "in.mcap", tmp_path / "out.mcap"
     bad = record_scenario(inp, name, salted)

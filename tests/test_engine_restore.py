@@ -4,6 +4,7 @@ went through JSON gives bit-identical outputs to the engine it was taken of, on 
 import json
 
 import pytest
+from contract import scenario_group, simulated
 
 from adaptnav.engine import Engine
 from adaptnav.sim import builtin_scenarios, load_scenario, simulate
@@ -22,10 +23,9 @@ def _wire(outputs):
     return [encode_output(o) for o in outputs]
 
 
-@pytest.mark.parametrize("name", builtin_scenarios())
+@pytest.mark.parametrize("name", [pytest.param(name, marks=scenario_group(name)) for name in builtin_scenarios()])
 def test_a_restored_engine_continues_bit_identically(name):
-    scenario = load_scenario(name)
-    sim = simulate(scenario, seed=3)
+    sim = simulated(name)  # the seed-3 run the golden and contract tests record
     messages = list(sim.messages())
     half = len(messages) // 2
     original = Engine(sim.engine_config())
