@@ -27,26 +27,62 @@ FAST = "tests/data/fast_position.toml"
 """One position meter, sigma = 100 m s^1/2 at 2 Hz: errors decorrelate within ~30 s (T0 = 15 s)."""
 
 
-class _Inflated:
-    """The ideal filter publishing its variances times ``factor`` (a dishonest accuracy indication)."""
+class _Kept:
+    """The ideal filter, keeping what each ``feed`` returned (``kept``: (vehicle, sensor, sample, outputs))."""
 
-    def __init__(self, inner, factor: float) -> None:
-        self.inner, self.factor = inner, factor
+    def __init__(self, inner, kept: list) -> None:
+        self.inner, self.kept = inner, kept
 
     def feed(self, vehicle, sensor, sample):
+        outputs = self.inner.feed(vehicle, sensor, sample)
+        self.kept.append((vehicle, sensor, sample, outputs))
+        return outputs
+
+    def __getattr__(self, name):  # finish, and whatever else the harness asks of the filter
+        return getattr(self.inner, name)
+
+
+class _Inflated:
+    """The ideal filter publishing its variances times ``factor`` (a dishonest accuracy indication).
+
+    The ideal filter is deterministic: its outputs on a run are those :class:`_Kept` kept when the
+    ideal contender ran on it (the harness feeds every contender the same samples, checked here), so
+    they are read back instead of being filtered again."""
+
+    def __init__(self, kept: list, factor: float) -> None:
+        self.kept, self.factor, self.fed = kept, factor, 0
+
+    def feed(self, vehicle, sensor, sample):
+        kept_vehicle, kept_sensor, kept_sample, outputs = self.kept[self.fed]
+        assert (kept_vehicle, kept_sensor) == (vehicle, sensor) and kept_sample is sample, "not the ideal's run"
+        self.fed += 1
         return [e._replace(var_position=tuple(v * self.factor for v in e.var_position))
-                if isinstance(e, Estimate) else e for e in self.inner.feed(vehicle, sensor, sample)]
+                if isinstance(e, Estimate) else e for e in outputs]
 
 
-def _inflated(name: str, factor: float) -> h.Contender:
+def _ideal_and_inflated(*factors: tuple[str, float]) -> list[h.Contender]:
+    """The ideal filter, then per (name, factor) the ideal filter inflated, each on the ideal's outputs
+    of the same run (the harness runs the contenders of a run in their order)."""
     ideal = h.ideal()
-    return h.Contender(name, lambda setup: _Inflated(ideal.build(setup), factor))
+    kept: dict[int, list] = {}
+
+    def inflated(setup, factor: float) -> _Inflated:
+        assert len(kept) == 1 and setup.seed in kept, "the ideal contender runs first on every run"
+        return _Inflated(kept[setup.seed], factor)
+
+    def build_ideal(setup) -> _Kept:
+        kept.clear()  # one run at a time
+        kept[setup.seed] = []
+        return _Kept(ideal.build(setup), kept[setup.seed])
+
+    return [h.Contender(ideal.name, build_ideal),
+            *(h.Contender(name, lambda setup, factor=factor: inflated(setup, factor)) for name, factor in factors)]
 
 
 @pytest.fixture(scope="module")
 def fast_result() -> h.BenchmarkResult:
     return h.run_benchmark(FAST, [
-        h.ideal(), _inflated("ideal x1.2", 1.2), _inflated("ideal /1.2", 1 / 1.2),
+        *_ideal_and_inflated(("ideal x1.2", 1.2), ("ideal /1.2", 1 / 1.2)),
         h.peer("nominal /10", "nominal", config=nominal(0.1)),
         h.peer("nominal /100", "nominal", config=nominal(0.01)),
     ], runs=12, progress=False, keep_tracks=True)
