@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from contract import simulated
 
 from adaptnav.accuracy.forecast import Forecast, continuous_form, restrict
 from adaptnav.accuracy.formulas import DeadReckoningClock, dead_reckoning_variance, memory_variance
@@ -17,7 +18,6 @@ from adaptnav.filters.measurement import innovate
 from adaptnav.models.assembly import assemble
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.settings.accuracy import AccuracySettings
-from adaptnav.sim import load_scenario, simulate
 from adaptnav.types import Code, Estimate, Event, EventType
 
 BOOK_T_STAR = (-1.0 + math.sqrt(1.0 + 4.0 * 0.01 * (300.0**2 - 50.0**2))) / (2.0 * 0.01)
@@ -96,7 +96,7 @@ def test_memory_mode_forecast_is_the_extrapolation_of_chapter_5():
 
 
 def _book_run(settings: AccuracySettings, fixes_on_alarm: bool) -> tuple[list[Event], list[Estimate]]:
-    sim = simulate(load_scenario("accuracy_fix_on_demand"), seed=3)
+    sim = simulated("accuracy_fix_on_demand")  # seed 3, simulated once for the five runs
     config = sim.engine_config().model_copy(update={"accuracy": "honest", "accuracy_settings": settings})
     engine = Engine(config)
     events, estimates = [], []
