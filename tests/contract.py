@@ -14,6 +14,7 @@ import re
 import shutil
 import tempfile
 from collections import Counter, defaultdict
+from operator import itemgetter
 from pathlib import Path
 
 import pytest
@@ -83,9 +84,21 @@ def _strict_json(data):
 
 
 def _messages(path):
+    """(topic, log_time, data) of every message, in mcap's log-time order (ties in file order).
+
+    mcap's ``log_time_order=True`` merges the chunks through a heap that compares in Python at every
+    step (most of the time of reading a recording here); when the chunks lie in the file in the order of
+    the summary's index, the same order is one stable sort of the file's order by log time."""
     with open(path, "rb") as f:
-        for _, channel, message in make_reader(f).iter_messages(log_time_order=True):
-            yield channel.topic, message.log_time, message.data
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        offsets = [c.chunk_start_offset for c in summary.chunk_indexes] if summary is not None else []
+        by_file = offsets == sorted(offsets)
+        rows = [(channel.topic, message.log_time, message.data)
+                for _, channel, message in reader.iter_messages(log_time_order=not by_file)]
+    if by_file:
+        rows.sort(key=itemgetter(1))
+    yield from rows
 
 
 def wire_contract_problems(input_path, output_path):
