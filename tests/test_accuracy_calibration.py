@@ -5,6 +5,14 @@ degree of freedom per run and axis when the filter is calibrated, so the mean ov
 in [chi2.ppf(a/2, n), chi2.ppf(1 - a/2, n)] / n with probability 1 - a. The test uses a = 1e-3 at
 three well separated times per run (a Bonferroni bound over all checks keeps the false-alarm rate
 below 1 %).
+
+What it can see: with 40 runs the band is [0.56, 1.60] for two axes (n = 80) and [0.42, 1.90] for one
+(n = 40), so it fails a published variance off by a factor of two (of 2.4 with one axis), not one
+20 % off (that takes n of about 600 per time, [0.82, 1.20]; averaging over each run's time does not
+buy it, since the position errors follow the meters' slow biases: in the two-axis scenarios the
+per-run mean NEES spreads by 0.7-0.95 over runs). The 20 % is shown by the harness's calibration
+test (tests/test_bench_harness.py) and the oracle tests of the honest variance
+(tests/test_accuracy_held_values.py, tests/test_accuracy_parameter_uncertainty.py).
 """
 
 import functools
@@ -82,4 +90,6 @@ def test_two_sigma_band_holds_about_95_percent_of_the_errors():
     n_eff = c.n / 10
     p = TWO_SIGMA_COVERAGE
     se = np.sqrt(p * (1 - p) / n_eff)
+    # 2160 samples, n_eff 216: the band is +-0.057; a variance 20 % too large or too small moves the
+    # coverage by +0.017 or -0.028, inside it (this checks the shape of the band, not a 20 % error)
     assert abs(c.inside_2sigma - p) < 4 * se
