@@ -162,9 +162,10 @@ def _lyapunov_apply(T: tuple[np.ndarray, np.ndarray], X: np.ndarray) -> np.ndarr
 
 
 def _covariance_like(M: np.ndarray) -> bool:
-    """Finite and, scaled to a unit diagonal, with no direction negative beyond rounding (a doubling
-    that lost its digits: an accelerometer-only model, whose position no sample observes, can; the
-    sample-by-sample recursion then serves)."""
+    """Finite and, scaled to a unit diagonal, with no direction negative beyond rounding. A doubling
+    can lose its digits where the model is nearly singular (an accelerometer pair whose noise is far
+    below the motion's: its velocity is then known almost exactly); the sample-by-sample recursion
+    then serves."""
     if not np.all(np.isfinite(M)):
         return False
     d = np.diag(M).copy()
