@@ -7,12 +7,14 @@ import math
 
 import numpy as np
 import pytest
+from scipy.integrate import quad
 
 from adaptnav.sim import parse_scenario, simulate
 from adaptnav.tuning.fitting import estimates_from_fit, fit_structure
 from adaptnav.tuning.spectra import (
     Channel,
     detrend_factors,
+    motion_step,
     motion_unit_spectrum,
     ou_unit_spectrum,
     white_unit_spectrum,
@@ -210,3 +212,22 @@ def test_whittle_fit_is_unbiased_with_honest_standard_errors():
         assert abs(zs.mean()) < 3.0 / math.sqrt(zs.size) + 0.15, (key, zs.mean())
         assert np.mean(np.abs(zs) <= 2.0) >= 0.88, (key, np.mean(np.abs(zs) <= 2.0))
         assert np.mean(np.abs(zs) <= 2.0) == pytest.approx(0.95, abs=0.08)
+
+
+@pytest.mark.parametrize("beta, T, dt", [(3.0, 0.02, 0.02 / 7), (0.5, 0.02, 0.02 / 7), (1e-3, 1.0, 0.5),
+                                         (0.9, 1.0, 1.0), (1e-6, 100.0, 100.0)])
+def test_the_motions_step_in_closed_form_matches_quadrature_of_its_impulse_responses(beta, T, dt):
+    # oracle: int_0^dt r_i(s) r_j(s) ds by adaptive quadrature, with r = (e^{-beta s}, int e^{-beta s},
+    # its integral over T) written out directly
+    def responses(s: float) -> np.ndarray:
+        x = beta * s
+        twice = sum((-x) ** j / math.factorial(j + 2) for j in range(30)) if x < 1 else (x - 1 + math.exp(-x)) / x**2
+        return np.array([math.exp(-x), -math.expm1(-x) / beta, s * s * twice / T])
+
+    expected = np.array([[quad(lambda s, i=i, j=j: responses(s)[i] * responses(s)[j], 0.0, dt,
+                               epsabs=0.0, epsrel=1e-13, limit=200)[0] for j in range(3)] for i in range(3)])
+    Phi, Qd = motion_step(beta, T, dt)
+    scale = np.sqrt(np.outer(np.diag(expected), np.diag(expected)))
+    assert np.abs((Qd - expected) / scale).max() < 1e-12
+    assert Phi[0, 0] == pytest.approx(math.exp(-beta * dt), rel=1e-14)
+    assert Phi[1, 0] == pytest.approx(-math.expm1(-beta * dt) / beta, rel=1e-14)

@@ -15,11 +15,13 @@ assumption that all channel errors are independent of each other and of the sign
 * each channel's slow error, an OU process B2 exp(-gamma |tau|) (2.61), driven by q_b = 2 gamma B2.
 
 The motion's part is computed exactly for cell means (continuous averages over the cell) from the
-Van Loan discretisation of the motion with one integrator per channel (:func:`motion_unit_spectrum`),
-aliasing included; white and OU parts have closed forms (:func:`white_unit_spectrum`,
-:func:`ou_unit_spectrum`). Spectra are in the convention S(w) = sum_k Gamma(k) e^{-i w k} with
-Gamma(k) = E[y_{t+k} y_t^T] and w in radians per cell, so that the expected periodogram of a
-Hann-tapered segment is S convolved with the taper's spectral window (:mod:`.welch`).
+exact discretisation of the motion with one integrator per channel (:func:`motion_unit_spectrum`),
+aliasing included: in closed form, the power series of its impulse responses, where beta dt <= 1
+(:func:`motion_step`), the Van Loan exponential beyond; white and OU parts have closed forms
+(:func:`white_unit_spectrum`, :func:`ou_unit_spectrum`). Spectra are in the convention
+S(w) = sum_k Gamma(k) e^{-i w k} with Gamma(k) = E[y_{t+k} y_t^T] and w in radians per cell, so
+that the expected periodogram of a Hann-tapered segment is S convolved with the taper's spectral
+window (:mod:`.welch`).
 """
 
 from __future__ import annotations
@@ -97,21 +99,60 @@ def _lag_rows(ch: Channel, T: float, point: int | None) -> list[dict[int, float]
     return [{0: 1.0 / T}, {0: -1.0 / T}]
 
 
+SERIES_TERMS = 26
+"""Terms of the power series in x = beta dt of the motion's step (below x = 1 the 26th is below 1e-26
+of the first)."""
+
+
+def _series_coefficients() -> tuple[np.ndarray, np.ndarray]:
+    """The impulse responses of (U, A, D) to the velocity's driving noise after s seconds are
+    s^p sum_j (-beta s)^j / (j + p)! with p = 0, 1, 2 (D over T): e^{-beta s}, its integral and its
+    double integral. Rows of ``phi``: those coefficients; ``q[i, j]``: the coefficients of
+    int_0^t r_i r_j ds = t^(p_i + p_j + 1) sum_n (-beta t)^n q[i, j, n]."""
+    n = np.arange(SERIES_TERMS)
+    phi = np.array([[1.0 / math.factorial(j + p) for j in n] for p in range(3)])
+    q = np.zeros((3, 3, SERIES_TERMS))
+    for i in range(3):
+        for k in range(3):
+            conv = np.convolve(phi[i], phi[k])[:SERIES_TERMS]
+            q[i, k] = conv / (n + i + k + 1)
+    return phi, q
+
+
+_PHI_SERIES, _Q_SERIES = _series_coefficients()
+
+
+def motion_step(beta: float, T: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Phi, Qd) of (U, A, D) over ``dt`` (du = -beta u dt + dw of unit intensity, dA = u dt,
+    dD = A / T dt): for beta dt <= 1 in closed form, the power series of the impulse responses
+    (:func:`_series_coefficients`), which has no cancellation there, where the sums of exponentials
+    lose digits as (beta dt)^-4; beyond, the Van Loan exponential."""
+    x = beta * dt
+    if not 0.0 <= x <= 1.0:
+        F = np.array([[-beta, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0 / T, 0.0]])
+        Qc = np.zeros((3, 3))
+        Qc[0, 0] = 1.0
+        return van_loan(F, Qc, dt)
+    powers = (-x) ** np.arange(SERIES_TERMS)
+    r = _PHI_SERIES @ powers                                   # phi_0, phi_1, phi_2 at -x
+    scale = np.array([1.0, dt, dt * dt / T])                   # the responses' s^p (and 1/T of D)
+    Phi = np.array([[r[0], 0.0, 0.0], [scale[1] * r[1], 1.0, 0.0], [scale[2] * r[2], dt / T, 1.0]])
+    Qd = (_Q_SERIES @ powers) * dt * np.outer(scale, scale)
+    return Phi, 0.5 * (Qd + Qd.T)
+
+
 @lru_cache(maxsize=512)
 def motion_cell_model(beta: float, T: float, points: tuple[tuple[tuple[float, ...], float, int], ...] = ()
                       ) -> tuple[np.ndarray, np.ndarray]:
     """Over one cell, X_k = m U_{k-1} + eps_k with Cov eps_k = Q (unit driving intensity), for
     X = (U, A, D, P_1, ...): du = -beta u dt + dw, dA = u dt, dD = A / T dt, A, D and the P reset at each
     cell start; ``points`` lists, per sampled accumulator, (instants in [0, T), weight, source) with
-    source 0 for u and 1 for int u: at each instant P += weight x source. Exact: Van Loan steps between
-    the instants. Returns (m, Q), read-only: they are kept for every (beta, T, points) met, across
-    the fits' problems and iterations (a fit revisits the same rates: the motion held, the structure's
-    candidates, a warm start from the last fit)."""
-    F = np.array([[-beta, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0 / T, 0.0]])
-    Qc = np.zeros((3, 3))
-    Qc[0, 0] = 1.0
+    source 0 for u and 1 for int u: at each instant P += weight x source. Exact: steps of
+    :func:`motion_step` between the instants. Returns (m, Q), read-only: they are kept for every
+    (beta, T, points) met, across the fits' problems and iterations (a fit revisits the same rates:
+    the motion held, the structure's candidates, a warm start from the last fit)."""
     if not points:
-        Phi, Qd = van_loan(F, Qc, T)
+        Phi, Qd = motion_step(beta, T, T)
         return read_only(Phi[:, 0].copy(), Qd)
     n = 3 + len(points)
     instants: dict[float, list[tuple[int, int, float]]] = {}
@@ -128,7 +169,7 @@ def motion_cell_model(beta: float, T: float, points: tuple[tuple[tuple[float, ..
         if dt > 0.0:
             key = round(dt, 12)
             if key not in steps:
-                steps[key] = van_loan(F, Qc, dt)
+                steps[key] = motion_step(beta, T, dt)
             Phi3, Q3 = steps[key]
             A = np.eye(n)
             A[:3, :3] = Phi3
