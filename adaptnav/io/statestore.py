@@ -58,18 +58,44 @@ def config_digest(config_json: str) -> str:
     return hashlib.sha256(config_json.encode()).hexdigest()[:16]
 
 
-class SnapshotStore:
-    """The snapshot file of one daemon (``<directory>/<name>.snapshot.json``)."""
+class _AtomicFile:
+    """One file of a daemon's state (``<directory>/<name><suffix>``), written whole or not at all:
+    its writes and failures counted, each new reason for a failure logged once."""
 
-    def __init__(self, directory: str | os.PathLike[str], name: str) -> None:
+    what = "state"
+    """What the file holds, for the log."""
+
+    def __init__(self, directory: str | os.PathLike[str], name: str, suffix: str) -> None:
         if not is_name(name):
-            raise ValueError(f"bad daemon name {name!r} for a snapshot file")
+            raise ValueError(f"bad daemon name {name!r} for a {self.what} file")
         self.directory = Path(directory)
-        self.path = self.directory / f"{name}.snapshot.json"
+        self.path = self.directory / f"{name}{suffix}"
         self.writes = 0
         self.failures = 0
         self.last_error: str | None = None
         """Why the last write failed, while writes fail (None once one succeeds)."""
+
+    def _put(self, data: bytes) -> bool:
+        """:func:`atomic_write` of ``data``, counted; False (logged once per reason) if refused."""
+        error = atomic_write(self.directory, self.path, data)
+        if error is not None:
+            self.failures += 1
+            if error != self.last_error:
+                log.error("%s not written to %s: %s", self.what, self.path, error)
+            self.last_error = error
+            return False
+        self.last_error = None
+        self.writes += 1
+        return True
+
+
+class SnapshotStore(_AtomicFile):
+    """The snapshot file of one daemon (``<directory>/<name>.snapshot.json``)."""
+
+    what = "snapshot"
+
+    def __init__(self, directory: str | os.PathLike[str], name: str) -> None:
+        super().__init__(directory, name, ".snapshot.json")
         self.last_write_s: float | None = None
         """Wall time (s since the epoch) of the last successful write."""
         self.last_bytes = 0
@@ -80,17 +106,11 @@ class SnapshotStore:
 
     def write(self, data: bytes) -> bool:
         """Write an encoded envelope atomically (temporary file, fsync, rename, fsync of the directory)."""
-        error = atomic_write(self.directory, self.path, data)
-        if error is not None:
-            self.failures += 1
-            if error != self.last_error:
-                log.error("snapshot not written to %s: %s", self.path, error)
-            self.last_error = error
+        recovering = self.last_error is not None
+        if not self._put(data):
             return False
-        if self.last_error is not None:
+        if recovering:
             log.info("snapshot written to %s again (after %d failures)", self.path, self.failures)
-        self.last_error = None
-        self.writes += 1
         self.last_write_s = time.time()
         self.last_bytes = len(data)
         return True
@@ -158,7 +178,7 @@ def atomic_write(directory: Path, path: Path, data: bytes) -> str | None:
     return None
 
 
-class SeqReservations:
+class SeqReservations(_AtomicFile):
     """The estimate ``seq`` numbers reserved per vehicle (``<directory>/<name>.seq.json``).
 
     Before a daemon publishes an estimate whose ``seq`` is beyond what is reserved for its vehicle, it
@@ -167,16 +187,12 @@ class SeqReservations:
     a consumer never sees a ``seq`` again. Vehicles are bounded by the engine's ``max_vehicles``; the
     file holds those the engine knows and those that were resumed."""
 
+    what = "seq reservations"
+
     def __init__(self, directory: str | os.PathLike[str], name: str, block: int = 10_000) -> None:
-        if not is_name(name):
-            raise ValueError(f"bad daemon name {name!r} for a seq file")
-        self.directory = Path(directory)
-        self.path = self.directory / f"{name}.seq.json"
+        super().__init__(directory, name, ".seq.json")
         self.block = block
         self.reserved: dict[str, int] = {}
-        self.writes = 0
-        self.failures = 0
-        self.last_error: str | None = None
 
     def load(self) -> dict[str, int]:
         """The reservations on disk (an unreadable or damaged file: none, logged)."""
@@ -216,18 +232,8 @@ class SeqReservations:
             self.reserved.pop(vehicle, None)
 
     def _write(self) -> bool:
-        data = json.dumps({"format": "adaptnav-seq-reservations", "vehicles": self.reserved},
-                          separators=(",", ":")).encode()
-        error = atomic_write(self.directory, self.path, data)
-        if error is not None:
-            self.failures += 1
-            if error != self.last_error:
-                log.error("seq reservations not written to %s: %s", self.path, error)
-            self.last_error = error
-            return False
-        self.last_error = None
-        self.writes += 1
-        return True
+        return self._put(json.dumps({"format": "adaptnav-seq-reservations", "vehicles": self.reserved},
+                                    separators=(",", ":")).encode())
 
 
 def encode(envelope: dict[str, Any]) -> bytes:
