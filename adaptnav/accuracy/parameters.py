@@ -186,10 +186,11 @@ class StepDerivatives:
         Phi1, Qd1, dPhi1, dQd1 = first
         Phi2, Qd2, dPhi2, dQd2 = second
         dQd = Phi2 @ dQd1 @ Phi2.T + dQd2
+        Qd1_Phi2T = Qd1 @ Phi2.T
         if len(self.rates):
-            cross = dPhi2 @ (Qd1 @ Phi2.T)
+            cross = dPhi2 @ Qd1_Phi2T
             dQd[self.rates] += cross + cross.transpose(0, 2, 1)
-        return Phi2 @ Phi1, Phi2 @ Qd1 @ Phi2.T + Qd2, dPhi2 @ Phi1 + Phi2 @ dPhi1, dQd
+        return Phi2 @ Phi1, Phi2 @ Qd1_Phi2T + Qd2, dPhi2 @ Phi1 + Phi2 @ dPhi1, dQd
 
     @staticmethod
     def _finish(step: DerivedStep) -> tuple[np.ndarray, ...]:

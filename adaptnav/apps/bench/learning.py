@@ -78,17 +78,18 @@ def _stalls(path: Path, config: EngineConfig) -> tuple[np.ndarray, dict[str, tup
     at the end with its standard error (first axis)."""
     from adaptnav.engine import Engine
     from adaptnav.io.mcap.recording import read_recording
+    from adaptnav.wire.keys import parse_topic
     from adaptnav.wire.parse import parse_sample
 
     engine = Engine(config)
     out = []
     for m in read_recording(path):
-        parts = m.topic.split("/")
-        if len(parts) < 4 or parts[-2] != "sensor":
+        key = parse_topic(m.topic)
+        if key is None or key.kind != "sensor":
             continue
         sample = parse_sample(m.data)
         t0 = time.perf_counter()
-        engine.feed(parts[-3], parts[-1], sample, m.log_time_ns * 1e-9)
+        engine.feed(key.vehicle, key.sensor, sample, m.log_time_ns * 1e-9)
         out.append(time.perf_counter() - t0)
     learned = {}
     for vehicle in engine.vehicles.values():
