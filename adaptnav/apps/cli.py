@@ -123,7 +123,7 @@ _SUBCOMMANDS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None]]] =
     "record": ("record a Zenoh stream to MCAP (crash-safe: readable up to its last flush)",
                _from("adaptnav.apps.record")),
     "state": ("ask a running daemon for a vehicle's state (or its health)", _from("adaptnav.apps.state")),
-    "sensor": ("publish a real sensor (NMEA 0183, gpsd, CSV) on Zenoh or into MCAP", _from("adaptnav.apps.sensor")),
+    "sensor": ("publish a real sensor (NMEA 0183, gpsd, CSV, x-io IMU exports) on Zenoh or into MCAP", _from("adaptnav.apps.sensor")),
     "demo": ("simulated vehicle + daemon over Zenoh on loopback, with the Rerun dashboards",
              _from("adaptnav.apps.demo")),
     "evaluate": ("score a replay's outputs against the recorded truth", _from("adaptnav.apps.evaluate")),

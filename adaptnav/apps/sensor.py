@@ -1,14 +1,17 @@
-"""``adaptnav sensor nmea|gpsd|csv``: a real sensor onto Zenoh (as a live sensor) or into MCAP.
+"""``adaptnav sensor nmea|gpsd|csv|xio``: a real sensor onto Zenoh (as a live sensor) or into MCAP.
 
     adaptnav sensor nmea /dev/ttyUSB0 --baud 9600 --vehicle boat --sensor gnss --velocity-sensor sog
     adaptnav sensor nmea track.nmea --vehicle boat --sensor gnss --output track.mcap
     adaptnav sensor gpsd 127.0.0.1:2947 --vehicle car --sensor gnss
     adaptnav sensor csv imu.csv --vehicle car --sensor imu --kind acceleration --time t_ns \\
         --time-scale 1e-9 --columns ax,ay
+    adaptnav sensor xio EXPORT_DIR --vehicle board --axes z --output board.mcap
 
 Positions are east/north (``--up``: and up) metres in a local tangent frame at ``--origin`` or at
-the first fix. Files are paced by their sample times (``--speed``; 0: as fast as possible); live
-sources (serial devices, gpsd) are sent as they come. The adapter path is described in
+the first fix. An x-io export (x-IMU3, NGIMU: :mod:`adaptnav.io.sensors.xio`) gives one sensor per
+stream (``accel``, ``highg``, ``baro``), each on its own time stamps. Files are paced by their
+sample times (``--speed``; 0: as fast as possible); live sources (serial devices, gpsd) are sent as
+they come. The adapter path is described in
 :mod:`adaptnav.io.sensors`. Exit code 0 when the source ended (or Ctrl-C), 1 when it cannot be
 opened or the daemon reached, 2 for bad options.
 """
@@ -55,9 +58,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     csv.add_argument("--time-offset", type=float, default=0.0, help="seconds added to every time")
     csv.add_argument("--value-scale", type=float, default=1.0, help="SI units per value unit (9.80665 for g)")
     csv.add_argument("--delimiter", default=",", help="cell separator")
-    for q in (nmea, gpsd, csv):
+    xio = sub.add_parser("xio", help="an x-io IMU export (x-IMU3, NGIMU): accelerometers and barometer",
+                         formatter_class=DefaultsFormatter)
+    xio.add_argument("source", help="the export's directory (x-IMU3: Inertial.csv ...; NGIMU: sensors.csv)")
+    xio.add_argument("--axes", default="z", help="device axes, comma-separated (x, y, z; the barometer: z only)")
+    xio.add_argument("--streams", help="sensors to take, comma-separated: accel, highg (x-IMU3), baro (NGIMU) "
+                                       "(default: every one that measures the axes)")
+    xio.add_argument("--gravity-axis", default="z", choices=("x", "y", "z", "none"),
+                     help="axis vertical at rest, from whose accelerations 9.80665 m/s^2 is subtracted")
+    for q in (nmea, gpsd, csv, xio):
         q.add_argument("--vehicle", required=True, help="vehicle name")
-        q.add_argument("--sensor", required=True, help="sensor name (the position sensor for nmea/gpsd)")
+        if q is not xio:
+            q.add_argument("--sensor", required=True, help="sensor name (the position sensor for nmea/gpsd)")
         add_client_arguments(q)
         q.add_argument("--output", "-o", metavar="FILE.mcap", help="write a recording instead of publishing "
                                                                    "(default: publish on Zenoh)")
@@ -93,6 +105,8 @@ def _samples(args: argparse.Namespace) -> tuple[_Pairs, tuple[str, ...], bool, C
     from adaptnav.io.sensors.nmea import NmeaReader, gpsd_fix
     from adaptnav.io.sensors.sources import gpsd_lines, lines_from
 
+    if args.adapter == "xio":
+        return _xio_samples(args)
     if args.adapter == "csv":
         columns = [c.strip() for c in args.columns.split(",") if c.strip()]
         stds = [c.strip() for c in args.std_columns.split(",")] if args.std_columns else []
@@ -116,6 +130,22 @@ def _samples(args: argparse.Namespace) -> tuple[_Pairs, tuple[str, ...], bool, C
     return pairs, converter.axes, live, counts  # type: ignore[return-value]
 
 
+def _xio_samples(args: argparse.Namespace) -> tuple[_Pairs, tuple[str, ...], bool, Counter[str]]:
+    from pathlib import Path
+
+    from adaptnav.io.sensors.xio import XioExport
+
+    if not os.path.isdir(args.source):
+        raise ValueError(f"{args.source} is not a directory")
+    axes = tuple(a.strip() for a in args.axes.split(",") if a.strip())
+    streams = [s.strip() for s in args.streams.split(",") if s.strip()] if args.streams else None
+    export = XioExport(Path(args.source), axes, streams, None if args.gravity_axis == "none" else args.gravity_axis)
+    if export.left_out:
+        print(f"adaptnav sensor: left out {', '.join(export.left_out)} (not measuring axes {args.axes})",
+              file=sys.stderr)
+    return export.samples(), export.axes, False, export.counts  # type: ignore[return-value]
+
+
 def run_sensor(args: argparse.Namespace) -> int:
     import zenoh
 
@@ -123,8 +153,9 @@ def run_sensor(args: argparse.Namespace) -> int:
 
     try:
         security = client_settings(args)
-        if not is_name(args.vehicle) or not is_name(args.sensor):
-            raise ValueError(f"bad vehicle or sensor name: {args.vehicle!r}, {args.sensor!r}")
+        sensor = getattr(args, "sensor", "xio")
+        if not is_name(args.vehicle) or not is_name(sensor):
+            raise ValueError(f"bad vehicle or sensor name: {args.vehicle!r}, {sensor!r}")
         if args.speed < 0:
             raise ValueError("--speed must be >= 0")
         samples, axes, live, counts = _samples(args)
