@@ -379,7 +379,12 @@ class Vehicle:
     def param_report(self, t: float) -> ParamReport:
         """The parameters in use, with their standard errors (0: not estimated)."""
         self._next_params_t = t + self.config.params_interval
-        return self.params.report(self.name, t)
+        report = self.params.report(self.name, t)
+        extra = self.tuner.reported()
+        if not extra:
+            return report
+        sensors = {s: {**v, **extra[s]} if s in extra else v for s, v in report.sensors.items()}
+        return report._replace(sensors=sensors)
 
     # -- introspection -----------------------------------------------------------------------------
     def state(self) -> dict:

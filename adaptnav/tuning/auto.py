@@ -54,10 +54,12 @@ from adaptnav.tuning.grid import CellGrid, Plan
 from adaptnav.tuning.jump import JumpWatch
 from adaptnav.tuning.matching import InnovationMatching
 from adaptnav.tuning.policy import RetunePolicy
+from adaptnav.tuning.quanta import Floors, Quanta
 from adaptnav.tuning.seam import Observation, ParamProposal, Tuner
 from adaptnav.tuning.spectra import Channel
 from adaptnav.tuning.start import MIN_RESIDUALS, Guess, OwnRateResiduals, first_guess
 from adaptnav.tuning.whittle import FitResult
+from adaptnav.types import ParamValue
 
 if TYPE_CHECKING:
     from adaptnav.config import EngineConfig
@@ -171,7 +173,10 @@ class AutoTuner(Tuner):
         """sensor -> time of its latest observed sample, used or not (the jump watch's interval)."""
         self._last_value: dict[str, tuple[float, ...]] = {}
         """sensor -> its latest used value: a value repeated exactly on every axis is a frozen output,
-        not a draw of its noise, and teaches nothing (learning from it would drive sigma2 to zero)."""
+        not a draw of its noise, and teaches nothing (learning from it would drive sigma2 to zero),
+        unless the sensor is quantised coarsely (:meth:`.quanta.Quanta.repeats`)."""
+        self.quanta = Quanta(0)
+        """The lattice detectors of the sensors' values: quantisation steps and floors (:mod:`.quanta`)."""
         self._t_now = 0.0
         self.changes: list[tuple[float, float, tuple[str, ...]]] = []
         """Detected changes of a channel's noise level: (time detected, estimated onset, sensors)."""
@@ -199,9 +204,13 @@ class AutoTuner(Tuner):
             # the samples left out count too: a jump of the noise level is what makes the policy leave
             # them out (the watch only detects, it learns nothing from them)
             self._watch(sensor, observation, t - seen, params)
+        if self.quanta.add(sensor, sample.value) and self._below_floor(sensor, params):
+            self._due = True  # a lattice found: its floor lifts the white level in use
         if not observation.used:
             return self._due_proposal(t, params) if self._jump is not None else None
-        if self._last_value.get(sensor) == sample.value:
+        if self._last_value.get(sensor) == sample.value and not self.quanta.repeats(sensor):
+            if self.grid is not None:
+                self.grid.tick(sensor, t)  # (its period is its sampling's, repeats or not)
             return None
         self._last_value[sensor] = sample.value
         previous = self._last_t.get(sensor)
@@ -225,6 +234,27 @@ class AutoTuner(Tuner):
             self._match(sensor, observation, previous, params)
         return self._due_proposal(t, params)
 
+    def _below_floor(self, sensor: str, params: ParamState) -> bool:
+        """Whether the sensor's white level in use is below its quantisation floor on some axis."""
+        floors = self._floors().get(sensor)
+        used = params.sensors.get(sensor)
+        if floors is None or used is None:
+            return False
+        return any(f is not None and p.sigma2 < f.value for f, p in zip(floors, used, strict=True))
+
+    def _period(self, sensor: str) -> float | None:
+        """The sensor's sample period as the grid knows it (None before it does)."""
+        clock = self.grid.clocks.get(sensor) if self.grid is not None else None
+        return clock.period if clock is not None else None
+
+    def _floors(self) -> Floors:
+        """The quantisation floors of the white levels (:mod:`.quanta`)."""
+        return self.quanta.floors({s: self._period(s) for s in self.quanta.detectors})
+
+    def reported(self) -> dict[str, dict[str, ParamValue]]:
+        """The ParamReport's optional ``quantum`` of each quantised sensor (:meth:`.quanta.Quanta.reported`)."""
+        return self.quanta.reported()
+
     def _watch(self, sensor: str, observation: Observation, interval: float, params: ParamState) -> None:
         """The jump watch of one sensor (:mod:`.jump`)."""
         watch = self.jumps.get(sensor)
@@ -245,6 +275,7 @@ class AutoTuner(Tuner):
     def _start(self, axes: int) -> None:
         self.axes = axes
         self.grid = CellGrid(axes, self._on_cell)
+        self.quanta = Quanta(axes)
         self.carried = [{} for _ in range(axes)]
         self.fits = [None] * axes
         self.structure = [[] for _ in range(axes)]
@@ -383,7 +414,8 @@ class AutoTuner(Tuner):
             # settled statistics: no faster than the filter settles (at the start, and after a change,
             # the first estimates are worth having at once)
             interval = max(interval, filter_time_constant(params))
-        proposal = self.policy.propose(estimates, params, t, interval, evidence, urgent=change is not None)
+        proposal = self.policy.propose(estimates, params, t, interval, evidence, urgent=change is not None,
+                                       floors=self._floors())
         if proposal is not None and method == "first guess":
             # (the samples still in the vehicle's history are taken again with it: a first guess is
             # worth the most at the very start)
@@ -407,7 +439,7 @@ class AutoTuner(Tuner):
         change, self._change = self._change, None
         evidence: dict[str, Any] = {"method": "innovation jump", "sensor": sensor,
                                     "change_detected": change or {"sensors": [sensor], "cells_since": count}}
-        proposal = self.policy.propose(estimates, params, t, 0.0, evidence, urgent=True)
+        proposal = self.policy.propose(estimates, params, t, 0.0, evidence, urgent=True, floors=self._floors())
         return proposal._replace(since=t) if proposal is not None else None
 
     def _base_T(self) -> float:

@@ -86,13 +86,18 @@ class CellGrid:
         self._sums: dict[str, list[float]] = {}
         self._counts: dict[str, int] = {}
 
-    def add(self, sensor: str, t: float, value: Sequence[float]) -> None:
-        """One used, final sample (in time order across sensors)."""
+    def tick(self, sensor: str, t: float) -> None:
+        """The time of a sample of ``sensor`` (every used one, also one whose value is left out, a
+        repeat): its clock learns the sensor's period from them."""
         clock = self.clocks.get(sensor)
         if clock is None:
             clock = self.clocks[sensor] = SensorClock()
         if clock.tick(t):
             self._replan(sensor, t)
+
+    def add(self, sensor: str, t: float, value: Sequence[float]) -> None:
+        """One used, final sample (in time order across sensors)."""
+        self.tick(sensor, t)
         plan = self.plan
         if plan is None or sensor not in plan.index:
             return

@@ -13,6 +13,7 @@ from adaptnav.tuning.estimates import Learned
 from adaptnav.tuning.grid import CellGrid
 from adaptnav.tuning.jump import JumpWatch
 from adaptnav.tuning.matching import InnovationMatching
+from adaptnav.tuning.quanta import Quanta
 from adaptnav.tuning.spectra import Channel
 from adaptnav.tuning.start import OwnRateResiduals
 from adaptnav.tuning.whittle import FitResult, Layout
@@ -71,6 +72,7 @@ def snapshot_auto(t: AutoTuner) -> dict:
         "seen_t": t._seen_t,
         "last_value": {k: list(v) for k, v in t._last_value.items()},
         "limits": {str(a): [[list(k), list(v)] for k, v in lim.items()] for a, lim in t._limits.items()},
+        "quanta": t.quanta.snapshot(),
     }
 
 
@@ -124,3 +126,5 @@ def restore_auto(t: AutoTuner, snap: dict) -> None:
     t._last_value = {k: tuple(float(x) for x in v) for k, v in snap.get("last_value", {}).items()}
     t._limits = {int(a): {(k[0], k[1]): Learned(*v) for k, v in lim} for a, lim in snap["limits"].items()}
     t.policy.restore(snap["policy"])
+    t.quanta = Quanta(t.axes)
+    t.quanta.restore(snap.get("quanta", {}))

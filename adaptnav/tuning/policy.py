@@ -14,6 +14,9 @@ the proposal that does it.
 * Rate: at most one retune per ``min_interval_cells`` base cells and per filter time constant 1/rho
   (:func:`~adaptnav.tuning.auto.filter_time_constant`), unless a change of a channel's noise level was
   detected (then at once).
+* Floors: a quantised sensor's white level never goes below its quantisation floor q^2 dt / 12
+  (3.165, :mod:`.quanta`): an estimate below it is raised to it, and a value in use below it gives
+  way to it whatever its significance.
 * Values the data did not determine keep the value in use; their standard error says so, capped at a
   factor e (:data:`NOT_LEARNED_SE`).
 """
@@ -28,6 +31,7 @@ from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.models.state import MOTION, ParamState
 from adaptnav.settings.tuning import TuningSettings
 from adaptnav.tuning.estimates import Estimates, Key, Learned, pooled
+from adaptnav.tuning.quanta import Floors, floored
 from adaptnav.tuning.seam import ParamProposal
 
 DEFAULT_Z = {"sigma2": 1.0, "q": 2.0}
@@ -95,16 +99,19 @@ class RetunePolicy:
         self.retunes = 0
 
     def propose(self, estimates: Estimates, params: ParamState, t: float, min_interval: float,
-                evidence: Mapping[str, Any], urgent: bool = False) -> ParamProposal | None:
+                evidence: Mapping[str, Any], urgent: bool = False,
+                floors: Floors | None = None) -> ParamProposal | None:
         """A proposal if some learned value differs significantly from the one in use, else None.
 
         Only the values that changed significantly take their new value (a dead band: the others keep
         theirs exactly, so that estimation noise does not wander into the filter); every learned value
-        reports its standard error."""
+        reports its standard error. ``floors``: the quantisation floors of the white levels."""
         st = self.settings
         if not urgent and self.last_t is not None and t - self.last_t < min_interval:
             return None
         est = pool_axes(estimates) if st.pool_axes else estimates
+        if floors:
+            est = floored(est, floors, params)
         axes = params.axes
         changes: list[str] = []
         se: dict[Key, tuple[float, ...]] = {}
@@ -171,7 +178,13 @@ class RetunePolicy:
                     b, g = est.get((name, "B2"), [None] * axes)[a], est.get((name, "gamma"), [None] * axes)[a]
                     if b is not None and g is not None:
                         B2, gamma = b.value, g.value
-                new_s.append(p.replace(sigma2=s2.value if s2 is not None else p.sigma2, B2=B2, gamma=gamma))
+                sigma2 = s2.value if s2 is not None else p.sigma2
+                floor = (floors or {}).get(name, (None,) * axes)[a]
+                if floor is not None and sigma2 < floor.value:
+                    changes.append(f"{name}.sigma2 {sigma2:.4g} -> {floor.value:.4g} (quantisation floor)"
+                                   + (f" axis {a}" if axes > 1 else ""))
+                    sigma2 = floor.value
+                new_s.append(p.replace(sigma2=sigma2, B2=B2, gamma=gamma))
             shown = tuple(new_s)
             if shown != tuple(per_axis):
                 sensors[name] = shown

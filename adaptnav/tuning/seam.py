@@ -16,7 +16,7 @@ from typing import Any, NamedTuple, Protocol
 from adaptnav.filters.kalman import UpdateResult
 from adaptnav.models.params import MotionParams, SensorParams
 from adaptnav.models.state import ParamState
-from adaptnav.types import SensorSample
+from adaptnav.types import ParamValue, SensorSample
 
 
 class Observation(NamedTuple):
@@ -62,6 +62,11 @@ class Tuner(Protocol):
     def observe(self, observation: Observation, params: ParamState) -> ParamProposal | None:
         """Take one final sample; return new parameters when a retune is due, else None."""
         ...
+
+    def reported(self) -> Mapping[str, Mapping[str, ParamValue]]:
+        """Optional entries of the ParamReport's sensors that the tuner adds (e.g. ``quantum``): none
+        unless the tuner says so."""
+        return {}
 
     def snapshot(self) -> dict:
         """Plain data of what the tuner has learned (for :meth:`~adaptnav.engine.Engine.snapshot`)."""
