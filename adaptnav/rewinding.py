@@ -16,6 +16,7 @@ from typing import Any, Protocol
 
 from adaptnav.filters.bank import FilterBank
 from adaptnav.filters.history import Entry, ReorderHistory
+from adaptnav.models.state import ParamState
 from adaptnav.structure.policy import StructurePolicy
 from adaptnav.structure.presence import Presence, SensorTrack
 from adaptnav.types import Estimate, Output, SensorSample
@@ -29,6 +30,7 @@ class Conductor(Protocol):
     policy: StructurePolicy
     history: ReorderHistory
     published: Any
+    params: ParamState
     """What the published estimates have counted (sequence number, last estimate, next report)."""
 
     def take(self, sensor: str, sample: SensorSample) -> list[Output]:
@@ -41,6 +43,10 @@ class Conductor(Protocol):
 
     def finalize(self, entries: list[Entry], apply: bool = True) -> list[Output]:
         """Hand the samples that became final to the roles that see each sample once."""
+        ...
+
+    def estimated_again(self, outputs: list[Output]) -> list[Output]:
+        """``outputs`` with their estimates made anew from the filters as they are now."""
         ...
 
 
@@ -113,17 +119,20 @@ class Rewinder:
         v.published = published
         return outputs
 
-    def reorder(self, sensor: str, sample: SensorSample) -> list[Output]:
-        """A sample older than the newest one processed, within the history: go back to just before
+    def reorder(self, sensor: str, sample: SensorSample, t: float) -> list[Output]:
+        """A sample (measured at ``t``) older than the newest one processed, within the history: go back to just before
         the first later sample (or to the checkpoint before it), take this one, then the later ones
         again. Only this sample's outputs are returned; the later samples' estimates were published
         already."""
         v = self.vehicle
-        earlier, later = v.history.take_since(sample.t)
+        earlier, later = v.history.take_since(t)
         self._rewind(earlier + later)
         outputs = self.retake_all(earlier)
-        outputs += v.take(sensor, sample)
-        return outputs + self.retake_all(later)
+        mine = v.take(sensor, sample)
+        retaken = self.retake_all(later)
+        if later and v.params.has_delays:
+            mine = v.estimated_again(mine)
+        return outputs + mine + retaken
 
     def without(self, sensor: str, since: float) -> None:
         """Take out of the estimate the samples of ``sensor`` since ``since`` (a fault's onset, found

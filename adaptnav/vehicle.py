@@ -32,6 +32,8 @@ from adaptnav.structure.presence import Presence, SensorTrack
 from adaptnav.tuning import TUNERS, Observation, ParamProposal, Tuner
 from adaptnav.types import Code, Estimate, Event, EventType, Mode, Output, ParamReport, SensorSample
 
+_INNOVATION_FIELDS = ("innovation", "innovation_sensor", "innovation_used")
+
 
 class Vehicle:
     """One vehicle's estimator: its sensors, parameters, filters and the roles that decide."""
@@ -211,22 +213,25 @@ class Vehicle:
         if sensor not in self.presence.tracks:
             outputs += self.join(sensor, sample.kind, sample.t)
         track = self.presence.tracks[sensor]
+        delay = self.params.delay(sensor)
+        t = sample.t - delay  # the time the sample measured, in the vehicle's time reference
         if track.kind != sample.kind:
-            return outputs + self._take_unusable(track, sample, f"kind {sample.kind!r}, sensor is {track.kind!r}")
+            return outputs + self._take_unusable(track, sample, t, f"kind {sample.kind!r}, sensor is {track.kind!r}")
         bank = self.bank
         assert bank is not None
-        t = sample.t
         newest = bank.t
         events: list[Output] = []
         entry = Entry(t, sensor, sample, None)
         final_now = True
         if newest is not None and t < newest:
             if self.history.can_reorder(t):
-                return outputs + self.rewinder.reorder(sensor, sample)
-            # Too late to go back: taken at the current time (the prediction does nothing).
-            events.append(Event(self.name, t, EventType.ALARM, sensor,
-                                f"{newest - t:.3g} s older than the newest sample: taken at the current time",
-                                Code.LATE))
+                return outputs + self.rewinder.reorder(sensor, sample, t)
+            # Too late to go back: taken at the current time (the prediction does nothing); said only
+            # when more than the sensor's time offset explains
+            if newest - t > abs(delay):
+                events.append(Event(self.name, sample.t, EventType.ALARM, sensor,
+                                    f"{newest - t:.3g} s older than the newest sample: taken at the current time",
+                                    Code.LATE))
             final = self.history.clear(newest)
         elif newest is not None and t - newest > self.config.max_gap:
             events.append(self.restart(t, f"a gap of {t - newest:.3g} s in the data"))
@@ -241,8 +246,8 @@ class Vehicle:
         outputs.append(estimate)
         outputs += events
         outputs += judged
-        if self._next_params_t is None or t >= self._next_params_t:
-            outputs.append(self.param_report(t))
+        if self._next_params_t is None or sample.t >= self._next_params_t:
+            outputs.append(self.param_report(sample.t))
         if final_now:
             final.append(entry)
         if self._isolating is not None:
@@ -254,10 +259,14 @@ class Vehicle:
         return outputs
 
     def step(self, track: SensorTrack, sample: SensorSample, entry: Entry) -> tuple[Estimate, list[Output]]:
-        """Predict, judge, update; the estimate and the policy's events."""
+        """Predict, judge, update; the estimate (at the sample's stamp) and the policy's events. The
+        filters work at the entry's time: the stamp less the sensor's time offset."""
         bank = self.bank
         assert bank is not None
-        t = sample.t
+        t = entry.t
+        if t != sample.t:
+            sample = sample._replace(t=t)
+        stamp = entry.sample.t
         sensor = track.name
         bank.predict(t)
         events: list[Output] = []
@@ -285,7 +294,8 @@ class Vehicle:
         track.accept(t)
         entry.result = (results, used)
         fields = self._innovation_fields(sensor, results, used) if self.config.innovations else None
-        return self.estimate(t, fields), events
+        ahead = stamp - bank.t if self.params.has_delays and bank.t is not None else 0.0
+        return self.estimate(stamp, fields, ahead), events
 
     def _innovation_fields(self, sensor: str, results: tuple[UpdateResult, ...], used: bool) -> dict | None:
         """With ``config.innovations``: the optional Estimate fields of the sample just taken, its
@@ -299,7 +309,7 @@ class Vehicle:
         for group, values in zip(self.bank.groups, per_group, strict=True):
             for a, value in zip(group, values, strict=True):
                 per_axis[a] = value
-        return {"innovation": per_axis, "innovation_sensor": sensor, "innovation_used": used}
+        return dict(zip(_INNOVATION_FIELDS, (per_axis, sensor, used), strict=True))
 
     def restart(self, t: float, why: str) -> Event:
         """Start the filters again from the priors (the sensors and their bookkeeping stay)."""
@@ -309,13 +319,13 @@ class Vehicle:
             track.last_t = None
         return Event(self.name, t, EventType.STRUCTURE, None, f"{why}: estimator restarted from its priors", Code.GAP)
 
-    def _take_unusable(self, track: SensorTrack, sample: SensorSample, why: str) -> list[Output]:
-        """A well-formed sample the filter must not use: predict only, estimate, and an alarm the
-        first time it happens to this sensor."""
+    def _take_unusable(self, track: SensorTrack, sample: SensorSample, t: float, why: str) -> list[Output]:
+        """A well-formed sample the filter must not use (measured at ``t``): predict only, estimate, and
+        an alarm the first time it happens to this sensor."""
         assert self.bank is not None
         final = self.history.clear(self.bank.t)
-        self.bank.predict(sample.t)
-        track.accept(sample.t)
+        self.bank.predict(t)
+        track.accept(t)
         outputs: list[Output] = [self.estimate(sample.t)]
         if not track.unusable_reported:
             track.unusable_reported = True
@@ -336,7 +346,8 @@ class Vehicle:
             results, used = e.result if e.result is not None else ((), False)
             track = self.presence.tracks.get(e.sensor)
             kind = track.kind if track is not None else e.sample.kind
-            observation = Observation(e.sensor, kind, e.sample, results, groups, used)
+            sample = e.sample if e.t == e.sample.t else e.sample._replace(t=e.t)
+            observation = Observation(e.sensor, kind, sample, results, groups, used, e.sample.t)
             proposal = self.tuner.observe(observation, self.params)
             if proposal is not None:
                 self._proposal = proposal
@@ -360,10 +371,17 @@ class Vehicle:
         self.seq, self.last_estimate, self._next_params_t = value
 
     # -- outputs -----------------------------------------------------------------------------------
-    def estimate(self, t: float, fields: dict | None = None) -> Estimate:
-        """The estimate now, with the accuracy indicator's variances and optional fields (and ``fields``)."""
+    def estimate(self, t: float, fields: dict | None = None, ahead: float = 0.0) -> Estimate:
+        """The estimate at ``t``, ``ahead`` seconds after the filters' time, with the accuracy indicator's
+        variances and optional fields (and ``fields``)."""
+        self.seq += 1
+        est = self._estimate(t, self.seq, fields, ahead)
+        self.last_estimate = est
+        return est
+
+    def _estimate(self, t: float, seq: int, fields: dict | None, ahead: float) -> Estimate:
         assert self.bank is not None
-        pos, vel, var_pos, var_vel = self.bank.estimate()
+        pos, vel, var_pos, var_vel = self.bank.estimate(ahead)
         mode = self.mode()
         extras = None
         if not self.indicator.passthrough:
@@ -371,10 +389,24 @@ class Vehicle:
             var_pos, var_vel, extras = indication
         if fields:
             extras = {**extras, **fields} if extras else fields
-        self.seq += 1
-        est = Estimate(self.name, t, self.seq, pos, vel, var_pos, var_vel, self.presence.in_use, mode, extras)
-        self.last_estimate = est
-        return est
+        return Estimate(self.name, t, seq, pos, vel, var_pos, var_vel, self.presence.in_use, mode, extras)
+
+    def estimated_again(self, outputs: list[Output]) -> list[Output]:
+        """``outputs`` with their estimates made anew from the filters as they are now, at the same
+        times and numbers: a sample whose stamps are late is published with the samples of the other
+        sensors stamped before it but measured after it, taken again after it."""
+        assert self.bank is not None
+        now = self.bank.t if self.bank.t is not None else 0.0
+        again: list[Output] = []
+        for o in outputs:
+            if type(o) is Estimate:
+                fields = {k: v for k, v in (o.extras or {}).items() if k in _INNOVATION_FIELDS} or None
+                new = self._estimate(o.t, o.seq, fields, o.t - now)
+                if self.last_estimate is o:
+                    self.last_estimate = new
+                o = new
+            again.append(o)
+        return again
 
     def param_report(self, t: float) -> ParamReport:
         """The parameters in use, with their standard errors (0: not estimated)."""

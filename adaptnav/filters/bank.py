@@ -105,16 +105,18 @@ class FilterBank:
         return self.filters[0].model.measurements[sensor].integrator is not None
 
     # -- outputs -----------------------------------------------------------------------------------
-    def estimate(self) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
-        """Coordinates, velocities and their error variances, per axis in axis order."""
+    def estimate(self, ahead: float = 0.0) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...],
+                                                    tuple[float, ...]]:
+        """Coordinates, velocities and their error variances, per axis in axis order, ``ahead`` seconds
+        after the filters' time (:meth:`KalmanFilter.position_velocity`)."""
         if self._single:
             f = self.filters[0]
-            pos, vel, var_pos, var_vel = f.position_velocity(f.model.velocity)
+            pos, vel, var_pos, var_vel = f.position_velocity(f.model.velocity, ahead)
             n = len(pos)
             return tuple(pos), tuple(vel), (var_pos,) * n, (var_vel,) * n
         pos, vel, var_pos, var_vel = ([0.0] * self.axes for _ in range(4))
         for group, f in zip(self.groups, self.filters, strict=True):
-            p, v, vp, vv = f.position_velocity(f.model.velocity)
+            p, v, vp, vv = f.position_velocity(f.model.velocity, ahead)
             for k, a in enumerate(group):
                 pos[a], vel[a], var_pos[a], var_vel[a] = p[k], v[k], vp, vv
         return tuple(pos), tuple(vel), tuple(var_pos), tuple(var_vel)

@@ -234,17 +234,29 @@ class ContinuousDiscreteKF:
         self._diffuse_rank, self._unsymmetric = mark.diffuse_rank, mark.unsymmetric
 
     # -- outputs -----------------------------------------------------------------------------------
-    def position_velocity(self, hv: np.ndarray) -> tuple[list[float], list[float], float, float]:
+    def position_velocity(self, hv: np.ndarray, ahead: float = 0.0) -> tuple[list[float], list[float], float, float]:
         """Coordinates (state 0) and velocities (row ``hv``) of every signal, and their error variances
-        (the same for all signals, never negative)."""
-        P = self.P
-        var_s = float(P[0, 0])
+        (the same for all signals, never negative), ``ahead`` seconds after the filter's time: predicted
+        exactly by the model when ahead > 0 (nothing changes in the filter), extrapolated back along the
+        velocity when ahead < 0 (the published time of a sample whose stamps are early)."""
+        x, P, Pinf = self.x, self.P, self.Pinf
+        if ahead > 0.0:
+            Phi, PhiT, Qd = self._steps.step(ahead)
+            x, P = Phi.dot(x), predicted(P, Phi, PhiT, Qd, True)
+            Pinf = None if Pinf is None else Phi @ Pinf @ PhiT
+        if ahead < 0.0:
+            hs = ahead * hv  # the coordinate's row moved back along the velocity
+            hs[0] += 1.0
+            var_s = float(hs.dot(P.dot(hs)))
+            var_s += 0.0 if Pinf is None else DIFFUSE_VARIANCE * float(hs.dot(Pinf.dot(hs)))
+            position = hs.dot(x).tolist()
+        else:
+            var_s = float(P[0, 0]) + (0.0 if Pinf is None else DIFFUSE_VARIANCE * float(Pinf[0, 0]))
+            position = x[0].tolist()
         var_v = float(hv.dot(P.dot(hv)))
-        if self.Pinf is not None:
-            var_s += DIFFUSE_VARIANCE * float(self.Pinf[0, 0])
-            var_v += DIFFUSE_VARIANCE * float(hv.dot(self.Pinf.dot(hv)))
-        x = self.x
-        return x[0].tolist(), hv.dot(x).tolist(), max(var_s, 0.0), max(var_v, 0.0)
+        if Pinf is not None:
+            var_v += DIFFUSE_VARIANCE * float(hv.dot(Pinf.dot(hv)))
+        return position, hv.dot(x).tolist(), max(var_s, 0.0), max(var_v, 0.0)
 
     def output(self, h: np.ndarray, signal: int = 0) -> tuple[float, float]:
         """Mean of h x for one signal and its error variance (never negative)."""

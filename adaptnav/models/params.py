@@ -28,6 +28,9 @@ class _Params(BaseModel):
         return type(self).model_validate({**self.model_dump(), **changes})
 
 
+MAX_DELAY = 10.0
+"""The largest time offset of a sensor's stamps accepted (s)."""
+
 NonNegative = Field(default=0.0, ge=0.0, allow_inf_nan=False)
 
 
@@ -80,6 +83,9 @@ class SensorParams(_Params):
       0 for an accelerometer on a Schuler-tuned (local-level) platform.
     * ``gyro``: makes an acceleration sensor gyro-inertial (2.74).
     * ``period``: nominal sample period (s); None means "the interval since the sensor's last sample".
+    * ``delay``: how late the sensor's time stamps are (s): its sample stamped t measured the motion at
+      t - delay (transport latency, an unsynchronised clock, a filter inside the sensor); relative to
+      the vehicle's time reference (:mod:`adaptnav.tuning.delays`).
     """
 
     kind: Literal["position", "velocity", "acceleration"]
@@ -89,6 +95,7 @@ class SensorParams(_Params):
     Omega: float = Field(default=SCHULER_OMEGA, ge=0.0, allow_inf_nan=False)
     gyro: GyroDriftParams | None = None
     period: float | None = Field(default=None, gt=0.0, allow_inf_nan=False)
+    delay: float = Field(default=0.0, ge=-MAX_DELAY, le=MAX_DELAY, allow_inf_nan=False)
 
     @model_validator(mode="after")
     def _gyro_only_on_accelerometers(self) -> SensorParams:

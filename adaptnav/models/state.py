@@ -24,6 +24,9 @@ MOTION = "motion"
 MOTION_NAMES = ("C2", "beta")
 ACCELERATION_NAMES = ("A2", "alpha")
 SENSOR_NAMES = ("sigma2", "B2", "gamma")
+DELAY = "delay"
+"""A sensor's time offset (:attr:`SensorParams.delay`): in the report only where it is not 0 or was
+estimated, so that the reports of vehicles without offsets stay as wire-v1 has them."""
 
 
 @dataclass(frozen=True)
@@ -73,8 +76,9 @@ class ParamState:
                 new_sensors[name] = p if isinstance(p, tuple) else (p,) * self.axes
                 sources[name] = source
                 owners.append(name)
-        new_se = {k: v for k, v in self.se.items() if k[0] not in owners}
-        new_n = {k: v for k, v in self.n.items() if k[0] not in owners}
+        # (a delay is learned on its own: its standard error stays until a new one is given)
+        new_se = {k: v for k, v in self.se.items() if k[0] not in owners or k[1] == DELAY}
+        new_n = {k: v for k, v in self.n.items() if k[0] not in owners or k[1] == DELAY}
         new_se.update(se or {})
         new_n.update(n or {})
         return ParamState(new_motion, new_sensors, new_se, new_n, sources)
@@ -88,6 +92,17 @@ class ParamState:
             sources={k: v for k, v in self.sources.items() if k != name},
         )
 
+    def delay(self, sensor: str) -> float:
+        """The time offset of ``sensor``'s stamps in use (s; the same on every axis), 0 for a sensor
+        the state does not have."""
+        per_axis = self.sensors.get(sensor)
+        return per_axis[0].delay if per_axis else 0.0
+
+    @cached_property
+    def has_delays(self) -> bool:
+        """Whether some sensor's stamps are shifted."""
+        return any(per_axis[0].delay != 0.0 for per_axis in self.sensors.values())
+
     def axis(self, a: int) -> tuple[MotionParams, dict[str, SensorParams]]:
         """The motion and sensor error models of axis ``a``."""
         return self.motion[a], {name: per_axis[a] for name, per_axis in self.sensors.items()}
@@ -100,6 +115,11 @@ class ParamState:
             key = (motion, tuple(sorted(sensors.items())))
             groups.setdefault(key, []).append(a)
         return list(groups.values())
+
+    def _sensor_names(self, sensor: str) -> tuple[str, ...]:
+        if self.sensors[sensor][0].delay != 0.0 or (sensor, DELAY) in self.se:
+            return (*SENSOR_NAMES, DELAY)
+        return SENSOR_NAMES
 
     def source(self) -> str:
         """The ParamReport ``source``: the one source of every owner, or ``mixed``."""
@@ -124,7 +144,7 @@ class ParamState:
         motion = {name: self._value(MOTION, name, tuple(getattr(m, name) for m in self.motion)) for name in names}
         sensors = {
             sensor: {name: self._value(sensor, name, tuple(getattr(p, name) for p in per_axis))
-                     for name in SENSOR_NAMES}
+                     for name in self._sensor_names(sensor)}
             for sensor, per_axis in self.sensors.items()
         }
         return motion, sensors, self.source()

@@ -46,6 +46,11 @@ class TuningSettings(BaseModel):
     """... and fires when its CUSUM exceeds this ..."""
     change_reference_cells: int = Field(default=128, ge=16)
     """... against the level of this many cells (before it, no change is looked for)."""
+    time_reference: str | None = None
+    """The sensor whose time stamps the others' offsets are learned against (None: the most precise,
+    :mod:`adaptnav.tuning.delay_learner`)."""
+    learn_delays: bool = True
+    """Learn each sensor's time offset (:mod:`adaptnav.tuning.delay_learner`)."""
     pool_axes: bool = True
     """Use one value for all axes where the axes' estimates agree (then they share one filter)."""
     two_level_sigma2: float | None = Field(default=None, gt=0.0)

@@ -251,6 +251,8 @@ class ScenarioSensor(SensorParams):
     def _check(self) -> ScenarioSensor:
         if self.period is not None:
             raise ValueError(f"sensor {self.name}: give rate, not period (period is 1/rate)")
+        if self.delay < 0.0:
+            raise ValueError(f"sensor {self.name}: a simulated sensor's stamps are late (delay >= 0), not early")
         prev_off = -math.inf
         for t_on, t_off in self.on or ():
             if not t_off > t_on:

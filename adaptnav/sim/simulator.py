@@ -162,11 +162,13 @@ def _group(pairs: list[tuple[int, int]]) -> dict[int, np.ndarray]:
     return {i: np.array(sorted(set(states))) for i, states in groups.items()}
 
 
-def _event_grid(params: VehicleParams, schedules: dict[str, SensorSchedule], duration: float) -> np.ndarray:
-    """Every time the state is needed (ns): samples, window starts, parameter breakpoints and 0."""
+def _event_grid(params: VehicleParams, schedules: dict[str, SensorSchedule], duration: float,
+                stamps: list[np.ndarray]) -> np.ndarray:
+    """Every time the state is needed (ns): samples, their stamps (the truth is given at them), window
+    starts, parameter breakpoints and 0."""
     edges = [0] + [to_ns(t) for t in params.breakpoints() if t < duration]
     times = [sch.t_ns for sch in schedules.values()] + [sch.window_starts_ns for sch in schedules.values()]
-    return np.unique(np.concatenate([np.array(edges, dtype=np.int64), *times]))
+    return np.unique(np.concatenate([np.array(edges, dtype=np.int64), *times, *stamps]))
 
 
 def _grid_actions(layout: StateSpaceModel, schedules: dict[str, SensorSchedule], grid: np.ndarray
@@ -201,7 +203,9 @@ def _simulate_vehicle(vehicle: ScenarioVehicle, index: int, duration: float, see
     params = VehicleParams(vehicle)
     sensors = sorted(vehicle.sensors, key=lambda s: s.name)
     schedules = {s.name: sample_schedule(s, duration) for s in sensors}
-    grid = _event_grid(params, schedules, duration)
+    delays = {s.name: to_ns(s.delay) for s in sensors}
+    grid = _event_grid(params, schedules, duration,
+                       [schedules[name].t_ns + d for name, d in delays.items() if d])
     layout = assemble(*params.at(0.0))
     redraw, reset = _grid_actions(layout, schedules, grid)
     truth_rng = _rng(seed, index, 0)
@@ -214,7 +218,9 @@ def _simulate_vehicle(vehicle: ScenarioVehicle, index: int, duration: float, see
         sigma2 = partial(params.sigma2, s.name)
         clean = _clean_samples(layout.measurements[s.name], sch, grid, states, sigma2(sch.t_ns / NS), s.rate,
                                _rng(seed, index, 1, k))
-        outputs[s.name] = report(s, sch, clean, sigma2, partial(_rng, seed, index, 2, k))
+        out = report(s, sch, clean, sigma2, partial(_rng, seed, index, 2, k))
+        # stamped ``delay`` after the measurement: the truth at the stamps is what an estimator should give
+        outputs[s.name] = SensorOutput(out.t_ns + delays[s.name], out.value, out.seq) if delays[s.name] else out
 
     truth_t = np.unique(np.concatenate([out.t_ns for out in outputs.values()]))
     at = np.searchsorted(grid, truth_t)

@@ -38,6 +38,7 @@ from adaptnav.models.state import MOTION, ParamState
 from adaptnav.settings.tuning import TuningSettings
 from adaptnav.tuning.channels import ChannelSet
 from adaptnav.tuning.choice import choose_level
+from adaptnav.tuning.delay_learner import DelayLearner
 from adaptnav.tuning.estimates import Estimates, Key, Learned, pooled
 from adaptnav.tuning.fitting import (
     Prior,
@@ -173,6 +174,7 @@ class AutoTuner(Tuner):
         """sensor -> its latest used value: a value repeated exactly on every axis is a frozen output,
         not a draw of its noise, and teaches nothing (learning from it would drive sigma2 to zero)."""
         self._t_now = 0.0
+        self.delays = DelayLearner(self.settings) if self.settings.learn_delays else None
         self.changes: list[tuple[float, float, tuple[str, ...]]] = []
         """Detected changes of a channel's noise level: (time detected, estimated onset, sensors)."""
 
@@ -182,6 +184,15 @@ class AutoTuner(Tuner):
 
     # -- the seam ------------------------------------------------------------------------------------
     def observe(self, observation: Observation, params: ParamState) -> ParamProposal | None:
+        proposal = self._observe(observation, params)
+        if self.delays is None or not observation.used or len(observation.sample.value) != self.axes:
+            return proposal
+        sample = observation.sample
+        stamp = observation.stamp if observation.stamp is not None else sample.t
+        delay = self.delays.observe(observation.sensor, observation.kind, stamp, sample.value, params)
+        return proposal if proposal is not None else delay  # (a delay left over is looked at again later)
+
+    def _observe(self, observation: Observation, params: ParamState) -> ParamProposal | None:
         self.params = params
         sample = observation.sample
         sensor = observation.sensor

@@ -32,6 +32,8 @@ class Observation(NamedTuple):
     results: tuple[UpdateResult, ...]
     groups: tuple[tuple[int, ...], ...]
     used: bool
+    stamp: float | None = None
+    """The sample's own time stamp where ``sample.t`` was moved by its sensor's time offset in use."""
 
 
 class ParamProposal(NamedTuple):

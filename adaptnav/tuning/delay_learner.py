@@ -1,0 +1,126 @@
+"""Each sensor's time offset against the vehicle's time reference, learned online and retuned by the
+same significance rule as the spectral parameters.
+
+Every pair of sensors fast enough to show a delay keeps a :class:`~adaptnav.tuning.delays.PairSpectrum`
+of their samples at their own stamps. The time reference is the sensor the settings name
+(``time_reference``), else the most precise: the one whose white level, brought to acceleration units
+at 1 Hz (a position's sigma2 omega^4, a velocity's sigma2 omega^2, (2.62)), is lowest when the first
+estimate is ready; it stays the reference from then on. A sensor's offset is the phase slope of its
+pair with the reference, plus the reference's own configured offset.
+
+A new offset is proposed when it differs from the one in use by more than ``z_retune`` standard
+errors and by more than :data:`MIN_DELAY_CHANGE` (a smaller shift changes nothing the filter would
+notice at the rates it looks at), at most once every :data:`RETUNE_SEGMENTS` new segments of the pair.
+"""
+
+from __future__ import annotations
+
+import math
+
+from adaptnav.models.state import DELAY, ParamState
+from adaptnav.settings.tuning import TuningSettings
+from adaptnav.tuning.delays import MIN_SEGMENTS, DelayEstimate, PairSpectrum
+from adaptnav.tuning.seam import ParamProposal
+
+MAX_INTERVAL = 0.5
+"""Sensors sampled more sparsely than this (s) take no part: a Welch segment of 128 of their intervals
+would take minutes, and their phase could not show milliseconds."""
+MIN_DELAY_CHANGE = 1e-3
+"""The smallest change of an offset worth a retune (s)."""
+RETUNE_SEGMENTS = 8
+"""New segments of a pair between two looks at its estimate."""
+PRECISION_OMEGA = 2.0 * math.pi
+"""The angular frequency (1 Hz) at which sensors' white levels are compared to choose the reference."""
+_ORDER = {"position": 4, "velocity": 2, "acceleration": 0}
+"""The power of omega that brings a kind's white level to acceleration units."""
+
+
+def acceleration_level(kind: str, sigma2: float) -> float:
+    """A white level of a sensor of ``kind`` as an acceleration spectral level at :data:`PRECISION_OMEGA`."""
+    return sigma2 * PRECISION_OMEGA ** _ORDER[kind]
+
+
+class DelayLearner:
+    """The time offsets of one vehicle's sensors (see the module docstring)."""
+
+    def __init__(self, settings: TuningSettings) -> None:
+        self.settings = settings
+        self.reference: str | None = settings.time_reference
+        self.kinds: dict[str, str] = {}
+        self.intervals: dict[str, float] = {}
+        self._last: dict[str, float] = {}
+        self.pairs: dict[tuple[str, str], PairSpectrum] = {}
+        self._looked: dict[tuple[str, str], int] = {}
+        self.estimates: dict[str, DelayEstimate] = {}
+        """sensor -> its latest estimated offset against the reference (the reference's own excluded)."""
+
+    def observe(self, sensor: str, kind: str, stamp: float, value: tuple[float, ...],
+                params: ParamState) -> ParamProposal | None:
+        """One used sample at its original stamp; a proposal when an offset is due for a retune."""
+        if sensor not in self.kinds:
+            self.kinds[sensor] = kind
+        previous = self._last.get(sensor)
+        self._last[sensor] = stamp
+        if previous is not None and sensor not in self.intervals and stamp > previous:
+            self.intervals[sensor] = stamp - previous
+            self._pair_up(sensor, len(value))
+        proposal = None
+        for key, spectrum in self.pairs.items():
+            if sensor in key and spectrum.add(key.index(sensor), stamp, value):
+                proposal = self._look(key, spectrum, params) or proposal
+        return proposal
+
+    def _pair_up(self, sensor: str, axes: int) -> None:
+        if self.intervals[sensor] > MAX_INTERVAL:
+            return
+        for other, interval in self.intervals.items():
+            if other != sensor and interval <= MAX_INTERVAL:
+                x, y = sorted((sensor, other))
+                self.pairs[(x, y)] = PairSpectrum(self.kinds[x], self.kinds[y], axes)
+
+    def _choose_reference(self, params: ParamState) -> str | None:
+        candidates = [s for s in self.intervals if s in params.sensors and self.intervals[s] <= MAX_INTERVAL]
+        if not candidates:
+            return None
+        return min(candidates, key=lambda s: acceleration_level(self.kinds[s], params.sensors[s][0].sigma2))
+
+    def _look(self, key: tuple[str, str], spectrum: PairSpectrum, params: ParamState) -> ParamProposal | None:
+        since = spectrum.segments - self._looked.get(key, -RETUNE_SEGMENTS)
+        if spectrum.segments < MIN_SEGMENTS or since < RETUNE_SEGMENTS:
+            return None
+        self._looked[key] = spectrum.segments
+        if self.reference is None:
+            self.reference = self._choose_reference(params)
+        reference = self.reference
+        if reference not in key or reference not in params.sensors:
+            return None
+        other = key[1] if key[0] == reference else key[0]
+        if other not in params.sensors:
+            return None
+        estimate = spectrum.estimate()
+        if estimate is None:
+            return None
+        if key[0] == other:  # the pair's phase is of key[1] against key[0]
+            estimate = DelayEstimate(-estimate.value, estimate.se, estimate.segments)
+        self.estimates[other] = estimate
+        learned = params.delay(reference) + estimate.value
+        in_use = params.delay(other)
+        change = abs(learned - in_use)
+        if change <= self.settings.z_retune * estimate.se or change <= MIN_DELAY_CHANGE:
+            return None
+        return _proposal(other, learned, estimate, reference, params)
+
+
+def _proposal(sensor: str, delay: float, estimate: DelayEstimate, reference: str, params: ParamState) -> ParamProposal:
+    """Sensor ``sensor``'s error model with the offset ``delay``, the standard errors of its other
+    values kept."""
+    per_axis = tuple(p.replace(delay=delay) for p in params.sensors[sensor])
+    axes = len(per_axis)
+    se = {k: v for k, v in params.se.items() if k[0] == sensor}
+    n = {k: v for k, v in params.n.items() if k[0] == sensor}
+    se[(sensor, DELAY)] = (estimate.se,) * axes
+    n[(sensor, DELAY)] = int(estimate.segments)
+    evidence = {"test": "cross-spectral phase", "reference": reference, "delay": delay, "se": estimate.se,
+                "segments": estimate.segments, "in_use": params.delay(sensor)}
+    reason = f"time offset of {sensor}: {delay * 1e3:.2f} ms (SE {estimate.se * 1e3:.2f} ms) against {reference}"
+    return ParamProposal(sensors={sensor: per_axis}, se=se, n=n, reason=reason, evidence=evidence)  # type: ignore[arg-type]
