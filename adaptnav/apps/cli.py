@@ -97,7 +97,7 @@ def _replay_arguments(r: argparse.ArgumentParser) -> None:
 def _bench(b: argparse.ArgumentParser) -> None:
     b.add_argument("which", nargs="*", default=[],
                    help="efficiency, throughput, learning, peers, tuning, structure, accuracy, service, "
-                        "family (default: efficiency and throughput)")
+                        "family, real (default: efficiency and throughput)")
     b.add_argument("--runs", type=int, default=None, help="Monte Carlo runs per scenario")
     b.add_argument("--quick", action="store_true", help="fewer runs and samples (a smoke test)")
     b.add_argument("--streams", type=int, default=None, help="family: streams drawn (default 24)")
@@ -123,7 +123,8 @@ _SUBCOMMANDS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None]]] =
     "record": ("record a Zenoh stream to MCAP (crash-safe: readable up to its last flush)",
                _from("adaptnav.apps.record")),
     "state": ("ask a running daemon for a vehicle's state (or its health)", _from("adaptnav.apps.state")),
-    "sensor": ("publish a real sensor (NMEA 0183, gpsd, CSV, x-io IMU exports) on Zenoh or into MCAP", _from("adaptnav.apps.sensor")),
+    "sensor": ("publish a real sensor (NMEA 0183, gpsd, CSV, x-io IMU exports) on Zenoh or into MCAP",
+               _from("adaptnav.apps.sensor")),
     "demo": ("simulated vehicle + daemon over Zenoh on loopback, with the Rerun dashboards",
              _from("adaptnav.apps.demo")),
     "evaluate": ("score a replay's outputs against the recorded truth", _from("adaptnav.apps.evaluate")),

@@ -9,7 +9,8 @@ from __future__ import annotations
 import argparse
 import importlib
 
-BENCHMARKS = ("efficiency", "throughput", "learning", "peers", "tuning", "structure", "accuracy", "service", "family")
+BENCHMARKS = ("efficiency", "throughput", "learning", "peers", "tuning", "structure", "accuracy", "service", "family",
+              "real")
 DEFAULT = ("efficiency", "throughput")
 MODULES = {"peers": "adaptnav.apps.bench.peers.claims"}
 """Benchmarks whose module is not named after them (the peers' package holds the peers themselves)."""
