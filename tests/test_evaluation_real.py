@@ -9,10 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adaptnav.apps.bench.real import RECORDINGS, score_recording
+from adaptnav.apps.bench.real import score_recording
 from adaptnav.evaluation.innovations import batch_means
 from adaptnav.evaluation.rest import Channel, lattice_step, quantisation_floor, rest_segments, rest_variance
 from adaptnav.evaluation.white_levels import white_level
+
+RECORDINGS = Path(__file__).parent / "data" / "real"
 
 
 def _ar1(rng: np.random.Generator, runs: int, n: int, phi: float) -> np.ndarray:

@@ -40,8 +40,15 @@ from adaptnav.evaluation.innovations import NIS_BAND, MeanSE, NisScore, innovati
 from adaptnav.evaluation.rest import Channel, rest_segments
 from adaptnav.evaluation.white_levels import FINE_COARSE_TARGET, WHITE_BAND, WhiteLevel, fine_coarse, white_level
 
-RECORDINGS = Path(__file__).resolve().parents[3] / "tests" / "data" / "real"
-"""Where a checkout keeps the real recordings."""
+RECORDINGS = Path("tests") / "data" / "real"
+"""Where a checkout keeps the real recordings: looked for from the working directory, then beside the
+package (a checkout's ``adaptnav``)."""
+
+
+def recordings_dir() -> Path:
+    """The first of the places :data:`RECORDINGS` names that holds recordings (else the checkout's)."""
+    places = [Path.cwd() / RECORDINGS, Path(__file__).resolve().parents[3] / RECORDINGS]
+    return next((p for p in places if any(p.glob("*.mcap"))), places[-1])
 
 
 @dataclass
@@ -218,9 +225,10 @@ def print_scores(scores: list[VehicleScores]) -> None:
 
 def run(args) -> int:
     """``adaptnav bench real``."""
-    paths = sorted(RECORDINGS.glob("*.mcap"))
+    where = recordings_dir()
+    paths = sorted(where.glob("*.mcap"))
     if not paths:
-        print(f"adaptnav bench real: no recordings in {RECORDINGS} (a checkout's tests/data/real; "
+        print(f"adaptnav bench real: no recordings in {where} (run it in a checkout: tests/data/real; "
               "tests/data/real/remake.sh makes them)", file=sys.stderr)
         return 1
     scores = []
