@@ -159,3 +159,23 @@ def test_real_recordings_replay_to_finite_scores(name):
     assert vehicle.rest[0]
     for w in vehicle.white[0]:
         assert w.rest is not None and math.isfinite(w.ratio) and w.ratio > 0.0
+
+
+def test_the_scored_replay_is_the_default_replay_with_innovation_fields_only(tmp_path):
+    # bench real replays as `adaptnav replay IN --output OUT` does with no configuration: the same
+    # outputs, in the same order, the estimates with the optional innovation fields added.
+    import json
+
+    from adaptnav.apps.bench.real import replay_outputs
+    from adaptnav.apps.replay import replay
+    from adaptnav.config import with_adaptive_roles
+    from adaptnav.io.mcap.recording import read_recording
+
+    path = RECORDINGS / "ngimu.mcap"
+    replay(path, tmp_path / "out.mcap", with_adaptive_roles(None))
+    plain = [json.loads(m.data) for m in read_recording(tmp_path / "out.mcap")]
+    scored = [payload for _, _, payload in replay_outputs(path)]
+    assert len(scored) == len(plain) > 700
+    extra = {"innovation", "innovation_sensor", "innovation_used"}
+    assert sum("innovation" in p for p in scored) >= 700
+    assert [{k: v for k, v in p.items() if k not in extra} for p in scored] == plain
