@@ -7,7 +7,7 @@ d^2 = mean((v_{i+1} - v_i)^2) / 2 (von Neumann), is the white noise alone (a slo
 moves it). An accelerometer's window is *flat* when
 
 * its low-passed signal adds nothing visible: s^2 <= :data:`WHITE_RATIO` d^2 (for white noise the
-  ratio is 1 within about 1 / sqrt(n); a motion slower than the sampling makes s^2 >> d^2), and
+  ratio is 1 within about 1 / sqrt(n); a motion much slower than the sampling makes s^2 >> d^2), and
 * it is as quiet as the channel's quietest such window: s^2 <= :data:`REST_RATIO` times its s^2 (for
   white noise and 20 samples or more, one window's variance exceeds another's four times with
   probability below 0.2 %).
