@@ -38,6 +38,7 @@ from adaptnav.models.state import MOTION, ParamState
 from adaptnav.settings.tuning import TuningSettings
 from adaptnav.tuning.channels import ChannelSet
 from adaptnav.tuning.choice import choose_level
+from adaptnav.tuning.delay_learner import DelayLearner
 from adaptnav.tuning.estimates import Estimates, Key, Learned, pooled
 from adaptnav.tuning.fitting import (
     Prior,
@@ -178,6 +179,7 @@ class AutoTuner(Tuner):
         self.quanta = Quanta(0)
         """The lattice detectors of the sensors' values: quantisation steps and floors (:mod:`.quanta`)."""
         self._t_now = 0.0
+        self.delays = DelayLearner(self.settings) if self.settings.learn_delays else None
         self.changes: list[tuple[float, float, tuple[str, ...]]] = []
         """Detected changes of a channel's noise level: (time detected, estimated onset, sensors)."""
 
@@ -187,6 +189,15 @@ class AutoTuner(Tuner):
 
     # -- the seam ------------------------------------------------------------------------------------
     def observe(self, observation: Observation, params: ParamState) -> ParamProposal | None:
+        proposal = self._observe(observation, params)
+        if self.delays is None or not observation.used or len(observation.sample.value) != self.axes:
+            return proposal
+        sample = observation.sample
+        stamp = observation.stamp if observation.stamp is not None else sample.t
+        delay = self.delays.observe(observation.sensor, observation.kind, stamp, sample.value, params)
+        return proposal if proposal is not None else delay  # (a delay left over is looked at again later)
+
+    def _observe(self, observation: Observation, params: ParamState) -> ParamProposal | None:
         self.params = params
         sample = observation.sample
         sensor = observation.sensor
