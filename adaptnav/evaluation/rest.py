@@ -35,6 +35,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from adaptnav.tuning.lattice import fit_levels
+from adaptnav.tuning.quantization import quantisation_variance
+
 REST_WINDOW_S = 0.5
 REST_RATIO = 4.0
 WHITE_RATIO = 2.5
@@ -64,15 +67,13 @@ def lattice_step(values: np.ndarray, tolerance: float = LATTICE_TOLERANCE) -> fl
     if not float(off.max()) <= tolerance:
         return None
     # the least-squares step through the lattice points, k = 0, 1, ...
-    kk = np.round(k)
-    if kk[-1] > 0:
-        step = float(np.polyfit(kk, levels, 1)[0])
-    return step
+    fitted = fit_levels(np.round(k), levels)[0]
+    return fitted if math.isfinite(fitted) else step
 
 
 def quantisation_floor(step: float | None) -> float:
     """Per-sample variance step^2 / 12 of level quantisation (3.165); 0 without a lattice."""
-    return 0.0 if step is None else step * step / 12.0
+    return 0.0 if step is None else quantisation_variance(step)
 
 
 def is_quantised(values: np.ndarray, step: float | None) -> bool:

@@ -37,9 +37,14 @@ MAX_INTERVAL = 2048
 SNAPSHOT_VERSION = 2
 
 
+def quantisation_variance(q: float) -> float:
+    """Per-sample variance of level quantisation with step q: q^2 / 12 (3.165)."""
+    return q * q / 12.0
+
+
 def floor_intensity(q: float, dt: float) -> float:
     """White intensity of quantisation with step q at sample period dt: q^2 dt / 12 (3.165)."""
-    return q * q * dt / 12.0
+    return quantisation_variance(q) * dt
 
 
 def floor_intensity_se(q: float, q_se: float, dt: float) -> float:
