@@ -122,7 +122,7 @@ def test_few_coarse_levels_are_a_lattice_and_a_few_held_values_are_not():
 
 
 def test_bounded_memory_and_amortised_searches():
-    """A million-sample continuous stream: the detector keeps its buffer and searches O(log n + n /
+    """A 200 000-sample continuous stream: the detector keeps its buffer and searches O(log n + n /
     MAX_INTERVAL) times."""
     rng = np.random.default_rng(4)
     d = LatticeDetector()
