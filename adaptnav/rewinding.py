@@ -31,6 +31,7 @@ class Conductor(Protocol):
     history: ReorderHistory
     published: Any
     params: ParamState
+    defer_proposals: bool
     """What the published estimates have counted (sequence number, last estimate, next report)."""
 
     def take(self, sensor: str, sample: SensorSample) -> list[Output]:
@@ -128,7 +129,11 @@ class Rewinder:
         earlier, later = v.history.take_since(t)
         self._rewind(earlier + later)
         outputs = self.retake_all(earlier)
-        mine = v.take(sensor, sample)
+        v.defer_proposals = True  # no retune between a sample and the later ones taken again after it
+        try:
+            mine = v.take(sensor, sample)
+        finally:
+            v.defer_proposals = False
         retaken = self.retake_all(later)
         if later and v.params.has_delays:
             mine = v.estimated_again(mine)

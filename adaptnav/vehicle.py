@@ -56,6 +56,8 @@ class Vehicle:
         self._next_params_t: float | None = None
         self._proposal: ParamProposal | None = None
         """A proposal made while samples were finalised by a change of the model, applied next."""
+        self.defer_proposals = False
+        """While set (a late sample taken in its time order), a proposal waits for the next sample."""
         self._observing = self.tuner.observes or self.indicator.observes
         """Whether a role looks at final samples (else they are not handed out at all)."""
         self._mode_key: tuple[str, ...] | None = None
@@ -161,9 +163,20 @@ class Vehicle:
         return self._retune(self.params.with_values(motion, sensors, source, se, n), t, reason, code, evidence)
 
     def apply_proposal(self, proposal: ParamProposal, t: float | None) -> list[Output]:
-        """Retune with a tuner's proposal (learned values, with their standard errors and evidence)."""
+        """Retune with a tuner's proposal (learned values, with their standard errors and evidence); its
+        time offsets go into the sensors' error models as they are now."""
         p = proposal
-        return self._retune(self.params.with_values(p.motion, p.sensors, "learned", p.se, p.n), t,
+        sensors, se, n = dict(p.sensors or {}), dict(p.se or {}), dict(p.n or {})
+        for name, delay in (p.delays or {}).items():
+            if name not in self.params.sensors:
+                continue
+            if name not in sensors:  # only the offset is new: the sensor's other values stay as they are
+                se.update({k: v for k, v in self.params.se.items() if k[0] == name and k not in se})
+                n.update({k: v for k, v in self.params.n.items() if k[0] == name and k not in n})
+            base = sensors.get(name, self.params.sensors[name])
+            per_axis = base if isinstance(base, tuple) else (base,) * self.params.axes
+            sensors[name] = tuple(q.replace(delay=delay) for q in per_axis)  # type: ignore[misc]
+        return self._retune(self.params.with_values(p.motion, sensors or None, "learned", se, n), t,
                             p.reason or "learned parameters", Code.LEARNED, p.evidence)
 
     def _retune(self, params: ParamState, t: float | None, reason: str, code: Code,
@@ -232,6 +245,8 @@ class Vehicle:
                 events.append(Event(self.name, sample.t, EventType.ALARM, sensor,
                                     f"{newest - t:.3g} s older than the newest sample: taken at the current time",
                                     Code.LATE))
+            if self.params.has_delays:  # at the current time for every role (a retune may lie between)
+                entry = Entry(newest, sensor, sample, None)
             final = self.history.clear(newest)
         elif newest is not None and t - newest > self.config.max_gap:
             events.append(self.restart(t, f"a gap of {t - newest:.3g} s in the data"))
@@ -352,7 +367,7 @@ class Vehicle:
             if proposal is not None:
                 self._proposal = proposal
             outputs += self.indicator.observe(observation, self.params)
-        if apply and self._proposal is not None:
+        if apply and self._proposal is not None and not self.defer_proposals:
             p, self._proposal = self._proposal, None
             t = entries[-1].t if entries else self.bank.t
             again = self.rewinder.back_to(p.since) if p.since is not None else []

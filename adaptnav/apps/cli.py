@@ -97,7 +97,7 @@ def _replay_arguments(r: argparse.ArgumentParser) -> None:
 def _bench(b: argparse.ArgumentParser) -> None:
     b.add_argument("which", nargs="*", default=[],
                    help="efficiency, throughput, learning, peers, tuning, structure, accuracy, service, "
-                        "family, real (default: efficiency and throughput)")
+                        "family, real, delays (default: efficiency and throughput)")
     b.add_argument("--runs", type=int, default=None, help="Monte Carlo runs per scenario")
     b.add_argument("--quick", action="store_true", help="fewer runs and samples (a smoke test)")
     b.add_argument("--streams", type=int, default=None, help="family: streams drawn (default 24)")

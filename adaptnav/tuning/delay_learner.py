@@ -5,8 +5,10 @@ Every pair of sensors fast enough to show a delay keeps a :class:`~adaptnav.tuni
 of their samples at their own stamps. The time reference is the sensor the settings name
 (``time_reference``), else the most precise: the one whose white level, brought to acceleration units
 at 1 Hz (a position's sigma2 omega^4, a velocity's sigma2 omega^2, (2.62)), is lowest when the first
-estimate is ready; it stays the reference from then on. A sensor's offset is the phase slope of its
-pair with the reference, plus the reference's own configured offset.
+estimate is ready; it stays the reference from then on. Each pair's phase slope is the difference of
+its two sensors' offsets; the offsets against the reference follow from all pairs at once by weighted
+least squares (:func:`offsets`: an accelerometer whose own pair with a position reference is weak is
+placed through a second accelerometer), plus the reference's own configured offset.
 
 A new offset is proposed when it differs from the one in use by more than ``z_retune`` standard
 errors and by more than :data:`MIN_DELAY_CHANGE` (a smaller shift changes nothing the filter would
@@ -16,6 +18,8 @@ notice at the rates it looks at), at most once every :data:`RETUNE_SEGMENTS` new
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 from adaptnav.models.state import DELAY, ParamState
 from adaptnav.settings.tuning import TuningSettings
@@ -51,6 +55,8 @@ class DelayLearner:
         self._last: dict[str, float] = {}
         self.pairs: dict[tuple[str, str], PairSpectrum] = {}
         self._looked: dict[tuple[str, str], int] = {}
+        self.pair_estimates: dict[tuple[str, str], DelayEstimate] = {}
+        """(x, y) -> y's offset against x's, from their pair's latest look."""
         self.estimates: dict[str, DelayEstimate] = {}
         """sensor -> its latest estimated offset against the reference (the reference's own excluded)."""
 
@@ -89,38 +95,73 @@ class DelayLearner:
         if spectrum.segments < MIN_SEGMENTS or since < RETUNE_SEGMENTS:
             return None
         self._looked[key] = spectrum.segments
-        if self.reference is None:
-            self.reference = self._choose_reference(params)
-        reference = self.reference
-        if reference not in key or reference not in params.sensors:
-            return None
-        other = key[1] if key[0] == reference else key[0]
-        if other not in params.sensors:
-            return None
         estimate = spectrum.estimate()
         if estimate is None:
             return None
-        if key[0] == other:  # the pair's phase is of key[1] against key[0]
-            estimate = DelayEstimate(-estimate.value, estimate.se, estimate.segments)
-        self.estimates[other] = estimate
-        learned = params.delay(reference) + estimate.value
-        in_use = params.delay(other)
-        change = abs(learned - in_use)
-        if change <= self.settings.z_retune * estimate.se or change <= MIN_DELAY_CHANGE:
+        self.pair_estimates[key] = estimate
+        if self.reference is None:
+            self.reference = self._choose_reference(params)
+        reference = self.reference
+        if reference is None or reference not in params.sensors:
             return None
-        return _proposal(other, learned, estimate, reference, params)
+        self.estimates = {s: e for s, e in offsets(self.pair_estimates, reference).items() if s in params.sensors}
+        best: tuple[float, str] | None = None
+        for sensor, e in self.estimates.items():
+            change = abs(params.delay(reference) + e.value - params.delay(sensor))
+            if change > self.settings.z_retune * e.se and change > MIN_DELAY_CHANGE:
+                z = change / e.se
+                best = max(best, (z, sensor)) if best else (z, sensor)
+        if best is None:
+            return None
+        sensor = best[1]
+        e = self.estimates[sensor]
+        return _proposal(sensor, params.delay(reference) + e.value, e, reference, params)
+
+
+def offsets(pairs: dict[tuple[str, str], DelayEstimate], reference: str) -> dict[str, DelayEstimate]:
+    """Every sensor's offset against ``reference`` from the pairs' offsets (key (x, y): y's against
+    x's), by weighted least squares over the graph of pairs: d_y - d_x = d_xy, d_reference = 0; only
+    the sensors a chain of pairs joins to the reference. Its SE from the normal equations (pairs that
+    share a sensor are taken as independent)."""
+    joined = {reference}
+    grew = True
+    while grew:
+        grew = False
+        for x, y in pairs:
+            if (x in joined) != (y in joined):
+                joined |= {x, y}
+                grew = True
+    names = sorted(joined - {reference})
+    if not names:
+        return {}
+    index = {name: i for i, name in enumerate(names)}
+    rows, rhs, weights, segments = [], [], [], []
+    for (x, y), e in pairs.items():
+        if x not in joined or y not in joined or not e.se > 0.0:
+            continue
+        row = np.zeros(len(names))
+        if x != reference:
+            row[index[x]] -= 1.0
+        if y != reference:
+            row[index[y]] += 1.0
+        rows.append(row)
+        rhs.append(e.value)
+        weights.append(1.0 / e.se**2)
+        segments.append(e.segments)
+    A, b, w = np.array(rows), np.array(rhs), np.array(weights)
+    normal = A.T @ (w[:, None] * A)
+    covariance = np.linalg.inv(normal)
+    solution = covariance @ (A.T @ (w * b))
+    n = min(segments)
+    return {name: DelayEstimate(float(solution[i]), float(math.sqrt(covariance[i, i])), n)
+            for name, i in index.items()}
 
 
 def _proposal(sensor: str, delay: float, estimate: DelayEstimate, reference: str, params: ParamState) -> ParamProposal:
-    """Sensor ``sensor``'s error model with the offset ``delay``, the standard errors of its other
-    values kept."""
-    per_axis = tuple(p.replace(delay=delay) for p in params.sensors[sensor])
-    axes = len(per_axis)
-    se = {k: v for k, v in params.se.items() if k[0] == sensor}
-    n = {k: v for k, v in params.n.items() if k[0] == sensor}
-    se[(sensor, DELAY)] = (estimate.se,) * axes
-    n[(sensor, DELAY)] = int(estimate.segments)
+    """The offset ``delay`` of ``sensor``, with its standard error and evidence."""
+    axes = len(params.sensors[sensor])
     evidence = {"test": "cross-spectral phase", "reference": reference, "delay": delay, "se": estimate.se,
                 "segments": estimate.segments, "in_use": params.delay(sensor)}
     reason = f"time offset of {sensor}: {delay * 1e3:.2f} ms (SE {estimate.se * 1e3:.2f} ms) against {reference}"
-    return ParamProposal(sensors={sensor: per_axis}, se=se, n=n, reason=reason, evidence=evidence)  # type: ignore[arg-type]
+    return ParamProposal(delays={sensor: delay}, se={(sensor, DELAY): (estimate.se,) * axes},
+                         n={(sensor, DELAY): int(estimate.segments)}, reason=reason, evidence=evidence)

@@ -48,6 +48,9 @@ class ParamProposal(NamedTuple):
     n: Mapping[tuple[str, str], int] | None = None
     reason: str = ""
     evidence: Mapping[str, Any] | None = None
+    delays: Mapping[str, float] | None = None
+    """New time offsets of some sensors (s), applied to their error models as they are when the proposal
+    is applied (a model changed in between keeps its other values)."""
     since: float | None = None
     """The sample time from which the new values hold, when the tuner knows it (a jump of a noise level
     seen in samples that are already final): a vehicle that can may take the later samples its history

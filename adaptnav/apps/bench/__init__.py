@@ -10,7 +10,7 @@ import argparse
 import importlib
 
 BENCHMARKS = ("efficiency", "throughput", "learning", "peers", "tuning", "structure", "accuracy", "service", "family",
-              "real")
+              "real", "delays")
 DEFAULT = ("efficiency", "throughput")
 MODULES = {"peers": "adaptnav.apps.bench.peers.claims"}
 """Benchmarks whose module is not named after them (the peers' package holds the peers themselves)."""
