@@ -1,4 +1,4 @@
-"""``adaptnav evaluate IN.mcap OUT.mcap [--strict] [--plot FILE.rrd]``: score a replay against the truth.
+"""``adaptnav evaluate IN.mcap OUT.mcap [--strict] [--plot FILE.rrd] [--allan]``: score a replay against the truth.
 
 IN.mcap is a recording with a ``<prefix>/<vehicle>/truth`` channel (a simulated one, ``adaptnav
 simulate``); OUT.mcap the replay's outputs (``adaptnav replay IN.mcap -o OUT.mcap``), whose
@@ -26,6 +26,12 @@ steady) is ``OFF``. ``--plot FILE.rrd`` writes a Rerun recording of every axis's
 1 calibration off with ``--strict``, or an input that cannot be evaluated (missing, not MCAP, truncated
 before anything could be read, no truth or no estimates to pair); 2 bad arguments. Each failure is one
 line on stderr. A file damaged after some messages is scored up to there, with a warning.
+
+``--allan`` adds each sensor axis's overlapping Allan deviation beside its noise model's, per octave of tau
+(:mod:`adaptnav.apps.evaluate_allan`); it needs no truth channel, so a real recording can be checked
+(the truth scoring is then skipped). ``--config`` names the configuration the replay ran with, for the
+gyro drift no ParamReport carries; ``--plot`` then holds the log-log curves too, and ``--allan-png
+FILE.png`` draws them with matplotlib (the extra ``plot``).
 """
 
 from __future__ import annotations
@@ -33,9 +39,10 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -45,6 +52,9 @@ from adaptnav.io.mcap.recording import RecordingError, read_recording, recording
 from adaptnav.types import Event, Mode
 from adaptnav.wire.keys import parse_topic
 from adaptnav.wire.schema import decode_estimate, decode_event, decode_truth
+
+if TYPE_CHECKING:
+    from adaptnav.config import EngineConfig
 
 QUANTITIES = ("position", "velocity")
 
@@ -260,17 +270,20 @@ METHOD = (
 # ---------------------------------------------------------------- plotting
 
 
-def plot(reading: Reading, path: str, max_gap: float, axes: dict[str, list[str]] | None = None) -> int:
+def plot(reading: Reading, path: str, max_gap: float, axes: dict[str, list[str]] | None = None,
+         extra: Callable[[Any], list[str]] | None = None) -> int:
     """Write a Rerun recording: per vehicle, axis and quantity the error with -2 sigma and +2 sigma, as three
-    series of one entity (``/<vehicle>/<axis>/<quantity>/error``, axes named by ``axes`` when given);
-    returns the number of series written."""
+    series of one entity (``/<vehicle>/<axis>/<quantity>/error``, axes named by ``axes`` when given), and
+    what ``extra(stream)`` logs (the Allan curves; it returns their 2D spaces, which then get a blueprint
+    with a view each beside the errors'); returns the number of error series written."""
     import rerun as rr
 
     from adaptnav.io.rerun.entities import axis_names
 
     stream = rr.RecordingStream("adaptnav-evaluate", recording_id="adaptnav-evaluate")
     stream.set_sinks(rr.FileSink(path))
-    written = 0
+    spaces = extra(stream) if extra is not None else None
+    written: list[str] = []
     for key in sorted(reading.vehicles):
         p = pair(reading.vehicles[key], max_gap)
         if p is None:
@@ -288,10 +301,14 @@ def plot(reading: Reading, path: str, max_gap: float, axes: dict[str, list[str]]
                            static=True)
                 stream.send_columns(entity, indexes=[rr.TimeColumn("sensor_time", timestamp=t_ns)],
                                     columns=rr.Scalars.columns(scalars=values))
-                written += 1
+                written.append(entity)
+    if spaces is not None:
+        from adaptnav.io.rerun.allan import blueprint
+
+        stream.send_blueprint(blueprint(written, spaces))
     stream.flush()
     stream.disconnect()
-    return written
+    return len(written)
 
 
 # ---------------------------------------------------------------- command
@@ -306,7 +323,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "by more than 2 SE) in a --strict-segments row")
     p.add_argument("--strict-segments", default="whole,steady",
                    help="segments --strict judges, comma-separated (default: whole,steady)")
-    p.add_argument("--plot", metavar="FILE.rrd", help="write the errors and +-2 sigma bands to a Rerun recording")
+    p.add_argument("--plot", metavar="FILE.rrd", help="write the errors and +-2 sigma bands to a Rerun recording "
+                                                      "(with --allan also the Allan deviation curves)")
+    p.add_argument("--allan", action="store_true",
+                   help="print each sensor axis's overlapping Allan deviation (raw samples and residuals against the "
+                        "estimate) beside its learned noise model's, per octave; works without a truth channel")
+    p.add_argument("--config", metavar="CONFIG.toml",
+                   help="with --allan: the configuration the replay ran with (the gyro drift of a gyro-inertial "
+                        "accelerometer, which no ParamReport carries)")
+    p.add_argument("--allan-png", metavar="FILE.png",
+                   help="write the Allan deviation curves as a PNG (implies --allan; needs matplotlib, extra 'plot')")
     p.add_argument("--learning", type=float, default=600.0,
                    help="seconds of learning at the start when no retune event ends it (default 600)")
     p.add_argument("--switch-window", type=float, default=300.0,
@@ -326,47 +352,111 @@ def _check(args: argparse.Namespace) -> tuple[SegmentSpec, tuple[str, ...]]:
         raise EvaluateError(f"unknown segment {', '.join(unknown)} in --strict-segments ({', '.join(SEGMENTS)})")
     if args.plot is not None and Path(args.plot).suffix != ".rrd":
         raise EvaluateError(f"--plot writes a Rerun recording: give a .rrd file, not {args.plot}")
+    if args.allan_png is not None and Path(args.allan_png).suffix.lower() != ".png":
+        raise EvaluateError(f"--allan-png writes a PNG image: give a .png file, not {args.allan_png}")
     for path in (args.input, args.output):
         if not Path(path).is_file():
             raise InputError(f"{path}: no such file")
+    if args.config is not None and not (args.allan or args.allan_png is not None):
+        raise EvaluateError("--config is read with --allan only")
+    if args.allan_png is not None:
+        try:
+            import matplotlib  # noqa: F401
+        except ImportError:
+            raise InputError(f"cannot write {args.allan_png}: matplotlib is not installed "
+                             "(pip install 'adaptnav[plot]')") from None
+        if not Path(args.allan_png).parent.is_dir():
+            raise InputError(f"cannot write {args.allan_png}: no such directory")
     return SegmentSpec(learning=args.learning, after_switch=args.switch_window), strict
+
+
+def _axis_names(*paths: str) -> dict[str, list[str]]:
+    """Axis names per vehicle from the recordings' metadata (none when it cannot be read)."""
+    try:
+        return {k: v for p in paths for k, v in recording_axes(p).items()}
+    except RecordingError:
+        return {}
+
+
+def _config(args: argparse.Namespace) -> EngineConfig | None:
+    """The ``--config`` file's estimator configuration (None without one)."""
+    if args.config is None:
+        return None
+    from adaptnav.apps.serve_config import engine_config_from_toml
+
+    try:
+        return engine_config_from_toml(args.config)
+    except ValueError as e:
+        raise EvaluateError(str(e).splitlines()[0]) from None
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
     """``adaptnav evaluate``: 0 scored, 1 calibration off with ``--strict`` or an input it cannot evaluate,
-    2 bad arguments."""
+    2 bad arguments. With ``--allan`` a recording without truth is not an error: only the Allan part runs."""
+    allan = args.allan or args.allan_png is not None
+    entries: list[Any] = []
     try:
         spec, strict = _check(args)
+        config = _config(args)
         reading = read(args.input, args.output)
-        if not any(r.truth_t for r in reading.vehicles.values()):
+        has_truth = any(r.truth_t for r in reading.vehicles.values())
+        if not has_truth and not allan:
             raise InputError(f"{args.input}: no truth channel (<prefix>/<vehicle>/truth)")
-        if not any(r.t for r in reading.vehicles.values()):
+        if not any(r.t for r in reading.vehicles.values()) and not allan:
             raise InputError(f"{args.output}: no estimate channel (<prefix>/<vehicle>/estimate)")
-        rows, notes = score(reading, spec, args.max_truth_gap)
-        if not rows:
+        rows, notes = score(reading, spec, args.max_truth_gap) if has_truth else ([], [])
+        if has_truth and not rows and not allan:
             raise InputError("no estimate has a truth record at its time: "
                              + ("; ".join(notes) or "vehicles do not match"))
+        axes = _axis_names(args.input, args.output)
+        if allan:
+            from adaptnav.apps.evaluate_allan import compute_allan
+
+            entries, allan_inputs = compute_allan(args.input, args.output, reading.vehicles, axes, config)
+            if not entries and not rows:
+                raise InputError(f"{args.input}: no sensor channel (<prefix>/<vehicle>/sensor/<sensor>)")
     except EvaluateError as e:
         print(f"adaptnav evaluate: {e}", file=sys.stderr)
         return 1 if isinstance(e, InputError) else 2
     for w in reading.warnings:
         print(f"adaptnav evaluate: warning: {w}", file=sys.stderr)
-    print(METHOD.format(nees=list(NEES_BAND), cov=list(COVERAGE_BAND), learning=spec.learning,
-                        after=spec.after_switch))
-    print(format_rows(rows))
+    if rows:
+        print(METHOD.format(nees=list(NEES_BAND), cov=list(COVERAGE_BAND), learning=spec.learning,
+                            after=spec.after_switch))
+        print(format_rows(rows))
+    elif has_truth:
+        print("note: no estimate has a truth record at its time: the truth scoring was skipped")
+    else:
+        print(f"note: {args.input} has no truth channel: the truth scoring was skipped")
     for note in notes:
         print(f"note: {note}")
     if reading.malformed:
         print(f"note: {reading.malformed} malformed messages skipped")
+    if allan:
+        from adaptnav.apps.evaluate_allan import print_allan, write_allan_png
+
+        print_allan(entries, allan_inputs)
     if args.plot is not None:
         try:
-            axes = recording_axes(args.input) | recording_axes(args.output)
-            n = plot(reading, args.plot, args.max_truth_gap, axes)
+            extra = None
+            if allan:
+                from adaptnav.io.rerun.allan import log_allan
+
+                def extra(stream: Any) -> list[str]:
+                    return log_allan(stream, entries)
+            n = plot(reading, args.plot, args.max_truth_gap, axes, extra)
         except (OSError, RuntimeError) as e:  # rerun reports a file it cannot create as RuntimeError
             reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e).splitlines()[0]
             print(f"adaptnav evaluate: cannot write {args.plot}: {reason}", file=sys.stderr)
             return 1
-        print(f"wrote {n} error series with their +-2 sigma bands to {args.plot}")
+        print(f"wrote {n} error series with their +-2 sigma bands"
+              + (f" and the Allan curves of {len(entries)} sensor axes" if allan else "") + f" to {args.plot}")
+    if args.allan_png is not None:
+        failure = write_allan_png(entries, args.allan_png)
+        if failure:
+            print(f"adaptnav evaluate: cannot write {args.allan_png}: {failure}", file=sys.stderr)
+            return 1
+        print(f"wrote the Allan curves of {len(entries)} sensor axes to {args.allan_png}")
     off = [r for r in rows if r.verdict == "OFF" and r.segment in strict]
     if off:
         for r in off:
