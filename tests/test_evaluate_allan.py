@@ -1,6 +1,6 @@
 """``adaptnav evaluate --allan``: the Allan deviation table, its Rerun plot and PNG, on a simulated device at
 rest replayed with its true parameters (the simulation is the truth: the ratios are near 1) and on the
-real x-IMU3 recording (no truth channel)."""
+real x-IMU3 and NGIMU recordings (no truth channel)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adaptnav.apps.cli import main
 from adaptnav.apps.evaluate import add_arguments, run_evaluate
 from adaptnav.apps.replay import replay
 from adaptnav.apps.simulate import write_simulation
@@ -22,8 +21,9 @@ from adaptnav.io.mcap.recording import RecordingWriter
 from adaptnav.io.rerun.readback import entity_rows
 from adaptnav.sim import load_scenario, simulate
 
-SCENARIO = "tests/data/allan_bench.toml"
-XIO3 = "tests/data/real/scikit-kinematics-0.10.4/data_xio3"
+DATA = Path(__file__).parent / "data"
+SCENARIO = DATA / "allan_bench.toml"
+RECORDINGS = DATA / "real"
 HEADING = re.compile(r"^(\S+) (\S+) \((\w+)\) axis (\S+): (\d+) samples, dt (\S+) s; model (.*)$")
 RATIO = re.compile(r"^\s*(\S+)\s+(\S+)\s+\[\s*(\S+),\s*(\S+)\]\s*$")
 
@@ -148,14 +148,17 @@ def test_plot_and_png_hold_the_table_curves(bench, capsys):
     assert image.shape[0] > 300 and image.shape[1] > 1000  # two panels side by side
 
 
-def test_a_real_recording_without_truth(tmp_path, capsys):
-    """The x-IMU3's two accelerometers (tests/data/real/remake.sh), replayed as ``adaptnav replay`` does."""
-    rec, out_path = tmp_path / "ximu3.mcap", tmp_path / "out.mcap"
-    assert main(["sensor", "xio", XIO3, "--vehicle", "ximu3", "--axes", "z", "--output", str(rec),
-                 "--speed", "0"]) == 0
-    replay(rec, out_path, with_adaptive_roles())
-    capsys.readouterr()
-    assert run_evaluate(_args(str(rec), str(out_path), "--allan")) == 0
+@pytest.fixture(scope="module")
+def real(tmp_path_factory: pytest.TempPathFactory):
+    """The real recordings (tests/data/README.md) replayed as ``adaptnav replay`` does by default."""
+    d = tmp_path_factory.mktemp("real")
+    for name in ("ximu3", "ngimu"):
+        replay(RECORDINGS / f"{name}.mcap", d / f"{name}.mcap", with_adaptive_roles())
+    return d
+
+
+def test_the_x_imu3_accelerometers_on_a_moving_board(real, capsys):
+    assert run_evaluate(_args(str(RECORDINGS / "ximu3.mcap"), str(real / "ximu3.mcap"), "--allan")) == 0
     out = capsys.readouterr().out
     assert "has no truth channel: the truth scoring was skipped" in out
     t = tables(out)
@@ -163,10 +166,22 @@ def test_a_real_recording_without_truth(tmp_path, capsys):
     for name, n in (("accel", 500), ("highg", 480)):
         table = t[name]
         assert table["kind"] == "acceleration" and table["n"] == n and len(table["rows"]) == 7
-        assert "+-" in table["model"]  # learned, with its SE
+        assert "+-" in table["model"] and "interval means" in table["model"]  # learned, with its SE
+        assert all(r["resid"] is None for r in table["rows"])
         # The board moves: its samples vary more than the learned noise alone, more so at longer tau.
         ratios = [r["raw"]["ratio"] for r in table["rows"]]
         assert ratios[0] > 1.0 and ratios[-1] > 5 * ratios[0]
+
+
+def test_the_ngimu_barometer_residuals_start_where_the_estimate_has_settled(real, capsys):
+    assert run_evaluate(_args(str(RECORDINGS / "ngimu.mcap"), str(real / "ngimu.mcap"), "--allan")) == 0
+    baro = tables(capsys.readouterr().out)["baro"]
+    assert baro["kind"] == "position" and "point samples" in baro["model"]
+    note = next(n for n in baro["notes"] if "residuals from t = " in n)
+    assert 0.5 < float(note.split("residuals from t = ")[1].split()[0]) < 5.0  # the prior's variance is 1e6
+    first = baro["rows"][0]["resid"]
+    assert first is not None and abs(_z(first)) < 3.0  # the learned white level holds at tau = dt
+    assert baro["rows"][-1]["resid"]["lo"] > 2.0  # beyond, a slow error the learned model (B2 = 0) lacks
 
 
 def _one_line(err: str) -> str:

@@ -159,16 +159,41 @@ def noise_model(report: ParamReport | None, sensor: str, axis: int, kind: str,
                       kind == "acceleration", max(s2_se, 0.0), max(b2_se, 0.0), max(g_se, 0.0))
 
 
-def _estimates_at(record: VehicleRecord | None, quantity: str) -> dict[int, tuple[float, ...]]:
-    """The published estimate of ``quantity`` at each time (integer ns; the last at that time), those still
-    initializing left out."""
+Pair = tuple[tuple[float, ...], tuple[float, ...]]
+"""An estimate of one quantity per axis and its variance per axis."""
+
+
+def _estimates_at(record: VehicleRecord | None, quantity: str) -> dict[int, Pair]:
+    """The published estimate of ``quantity`` and its variance at each time (integer ns; the last at that
+    time), those still initializing left out."""
     if record is None:
         return {}
-    out: dict[int, tuple[float, ...]] = {}
-    for t, est, init in zip(record.t, record.estimate[quantity], record.initializing, strict=True):
+    out: dict[int, Pair] = {}
+    for t, est, var, init in zip(record.t, record.estimate[quantity], record.variance[quantity],
+                                 record.initializing, strict=True):
         if not init:
-            out[round(t * 1e9)] = est
+            out[round(t * 1e9)] = (est, var)
     return out
+
+
+def _residual(t: np.ndarray, z: np.ndarray, est: np.ndarray, var: np.ndarray, model: NoiseModel | None,
+              dt: float) -> tuple[AllanCurve | None, str]:
+    """The residuals' curve from the first sample whose estimate knows more than one sample does (its
+    published variance below the model's per-sample variance, the Allan variance at tau = dt: before, the
+    estimate is still the prior's), and a note saying where it starts."""
+    start, note = 0, ""
+    if model is not None:
+        settled = np.flatnonzero(var <= float(model.avar([1], dt)[0]))
+        if settled.size == 0:
+            return None, "no residual: the estimate's variance never fell below the sensor's per-sample variance"
+        start = int(settled[0])
+        if start > 0:
+            note = (f"residuals from t = {t[start]:.6g} s, where the estimate's variance first falls below the "
+                    "sensor's per-sample variance")
+    resid = _curve(t[start:], z[start:] - est[start:])
+    if resid is None:
+        return None, f"no residual: {np.isfinite(est[start:]).sum()} samples have an estimate at their time"
+    return resid, note
 
 
 def _curve(t: np.ndarray, y: np.ndarray) -> AllanCurve | None:
@@ -206,11 +231,11 @@ def _entries(key: str, sensor: str, series: SensorSeries, inputs: AllanInputs, r
         resid = None
         if quantity is None:
             notes.append(f"no residual: {series.kind} sensors observe no estimated state directly")
-        else:
-            est = np.array([p[a] if p is not None and len(p) > a else math.nan for p in paired])
-            resid = _curve(t, values[:, a] - est) if math.isfinite(dt) else None
-            if resid is None:
-                notes.append(f"no residual: {np.isfinite(est).sum()} samples have an estimate at their time")
+        elif math.isfinite(dt):
+            est, var = (np.array([p[j][a] if p is not None and len(p[j]) > a else math.nan for p in paired])
+                        for j in (0, 1))
+            resid, note = _residual(t, values[:, a], est, var, model, dt)
+            notes.append(note)
         if model is None:
             notes.append("no noise model for it in OUT's params")
         entries.append(AllanEntry(
