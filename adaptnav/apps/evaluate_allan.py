@@ -7,8 +7,11 @@ Allan deviation (:func:`adaptnav.evaluation.allan.empirical_adev`, octaves tau =
   adds to it and the ratio says how much);
 * ``resid``: the samples minus the published estimate at their time (OUT's ``estimate`` channel, one
   estimate at each sample's time; the last at that time, those still initializing left out): the position
-  estimate for a position sensor, the velocity estimate for a velocity sensor. Accelerometers observe no
-  state directly and have no residual here.
+  estimate for a position sensor, the velocity estimate for a velocity sensor, from the first sample whose
+  estimate's variance is below the sensor's per-sample variance (before, the estimate is its prior's).
+  Accelerometers observe no state directly and have no residual here. Where a sensor's delay is learned,
+  its estimate is published at the stamp, predicted over the delay, so the residual also holds the motion
+  over the delay.
 
 beside the Allan deviation implied by the sensor's noise model (white, slow OU part and, for a
 gyro-inertial accelerometer, the drift whose integral is a random walk:
@@ -135,7 +138,10 @@ def read_inputs(input_path: str, output_path: str) -> AllanInputs:
 
 
 def _axis_value(value: float | tuple[float, ...], axis: int) -> float:
-    return float(value[axis] if isinstance(value, tuple) else value)
+    """The value on ``axis`` (nan where a per-axis list is too short or the value is not finite)."""
+    if isinstance(value, tuple):
+        value = value[axis] if axis < len(value) else math.nan
+    return float(value) if math.isfinite(value) else math.nan
 
 
 def noise_model(report: ParamReport | None, sensor: str, axis: int, kind: str,
@@ -156,7 +162,7 @@ def noise_model(report: ParamReport | None, sensor: str, axis: int, kind: str,
         return None
     gyro = configured.gyro if configured is not None and kind == "acceleration" else None
     return NoiseModel(s2, b2, g, gyro.B1_2 if gyro else 0.0, gyro.B2 if gyro else 0.0, gyro.gamma if gyro else 0.0,
-                      kind == "acceleration", max(s2_se, 0.0), max(b2_se, 0.0), max(g_se, 0.0))
+                      kind == "acceleration", *(se if se > 0.0 else 0.0 for se in (s2_se, b2_se, g_se)))
 
 
 Pair = tuple[tuple[float, ...], tuple[float, ...]]
