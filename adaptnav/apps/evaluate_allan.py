@@ -8,7 +8,7 @@ Allan deviation (:func:`adaptnav.evaluation.allan.empirical_adev`, octaves tau =
 * ``resid``: the samples minus the published estimate at their time (OUT's ``estimate`` channel, one
   estimate at each sample's time; the last at that time, those still initializing left out): the position
   estimate for a position sensor, the velocity estimate for a velocity sensor, from the first sample whose
-  estimate's variance is below the sensor's per-sample variance (before, the estimate is its prior's).
+  estimate's variance is below that of one sample's error (before, the estimate is its prior's).
   Accelerometers observe no state directly and have no residual here. Where a sensor's delay is learned,
   its estimate is published at the stamp, predicted over the delay, so the residual also holds the motion
   over the delay.
@@ -185,17 +185,17 @@ def _estimates_at(record: VehicleRecord | None, quantity: str) -> dict[int, Pair
 def _residual(t: np.ndarray, z: np.ndarray, est: np.ndarray, var: np.ndarray, model: NoiseModel | None,
               dt: float) -> tuple[AllanCurve | None, str]:
     """The residuals' curve from the first sample whose estimate knows more than one sample does (its
-    published variance below the model's per-sample variance, the Allan variance at tau = dt: before, the
+    published variance below that of one sample's error, sigma2 / dt + B2 (2.61)-(2.62): before, the
     estimate is still the prior's), and a note saying where it starts."""
     start, note = 0, ""
     if model is not None:
-        settled = np.flatnonzero(var <= float(model.avar([1], dt)[0]))
+        settled = np.flatnonzero(var <= model.sigma2 / dt + model.B2)
         if settled.size == 0:
-            return None, "no residual: the estimate's variance never fell below the sensor's per-sample variance"
+            return None, "no residual: the estimate's variance never fell below that of one sample's error"
         start = int(settled[0])
         if start > 0:
-            note = (f"residuals from t = {t[start]:.6g} s, where the estimate's variance first falls below the "
-                    "sensor's per-sample variance")
+            note = (f"residuals from t = {t[start]:.6g} s, where the estimate's variance first falls below that "
+                    "of one sample's error")
     resid = _curve(t[start:], z[start:] - est[start:])
     if resid is None:
         return None, f"no residual: {np.isfinite(est[start:]).sum()} samples have an estimate at their time"
