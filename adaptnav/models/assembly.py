@@ -143,16 +143,16 @@ def assemble(motion: MotionParams, sensors: Mapping[str, SensorParams]) -> State
             for k, v in row.items():
                 b.couple(f"{name}.zeta", k, v)
         rows[name] = row
-    # Integrator noise: d zeta = h_c x dt + g^T dW + dN, so it shares the OU velocity's noise.
-    for name in sorted(sensors):
-        p = sensors[name]
-        if p.kind != "acceleration":
-            continue
-        zeta = f"{name}.zeta"
-        shared = b.noise.get((noisy, noisy), 0.0) if noisy else 0.0
-        b.noise[zeta, zeta] = shared + p.sigma2
+    # Integrator noise: d zeta = h_c x dt + g^T dW + dN, so it shares the OU velocity's noise, with
+    # the motion and with every other accelerometer's integrator (they all sense the same dW).
+    shared = b.noise.get((noisy, noisy), 0.0) if noisy else 0.0
+    integrators = [f"{name}.zeta" for name in sorted(sensors) if sensors[name].kind == "acceleration"]
+    for i, zeta in enumerate(integrators):
+        b.noise[zeta, zeta] = shared + sensors[zeta[:-len(".zeta")]].sigma2
         if noisy and shared:
             b.noise[zeta, noisy] = shared
+            for other in integrators[:i]:
+                b.noise[zeta, other] = shared
     F, Qc, P0, diffuse = b.matrices()
     n = len(b.names)
     measurements: dict[str, Measurement] = {}

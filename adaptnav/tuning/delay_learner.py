@@ -31,6 +31,9 @@ MAX_INTERVAL = 0.5
 would take minutes, and their phase could not show milliseconds."""
 MIN_DELAY_CHANGE = 1e-3
 """The smallest change of an offset worth a retune (s)."""
+MAX_SE_SHARE = 0.1
+"""An offset whose SE exceeds this share of its sensor's sample interval is not proposed: the phases
+that carry it are too weak to rule out a slope off by a whole cycle at some frequency."""
 RETUNE_SEGMENTS = 8
 """New segments of a pair between two looks at its estimate."""
 PRECISION_OMEGA = 2.0 * math.pi
@@ -107,6 +110,8 @@ class DelayLearner:
         self.estimates = {s: e for s, e in offsets(self.pair_estimates, reference).items() if s in params.sensors}
         best: tuple[float, str] | None = None
         for sensor, e in self.estimates.items():
+            if e.se > MAX_SE_SHARE * self.intervals[sensor]:
+                continue  # a phase slope this uncertain may have slipped by a cycle
             change = abs(params.delay(reference) + e.value - params.delay(sensor))
             if change > self.settings.z_retune * e.se and change > MIN_DELAY_CHANGE:
                 z = change / e.se

@@ -119,6 +119,8 @@ def run_once(sim: Simulation, config: EngineConfig | None, reference: str) -> Ru
             errors.append(e.position[0] - x)
             variances.append(e.var_position[0])
     err, var = np.array(errors), np.array(variances)
+    with np.errstate(over="ignore"):  # (a contender that diverged scores inf)
+        mse, coverage = float(np.mean(err**2)), float(np.mean(np.abs(err) <= 2.0 * np.sqrt(var)))
     delays = {}
     for name, values in (last.sensors if last else {}).items():
         d = values.get("delay")
@@ -126,7 +128,7 @@ def run_once(sim: Simulation, config: EngineConfig | None, reference: str) -> Ru
             delays[name] = (float(d.value), float(d.se))  # type: ignore[arg-type]
     learner = getattr(engine.vehicles["v"].tuner, "delays", None)
     latest = {s: (e.value, e.se) for s, e in learner.estimates.items()} if learner is not None else {}
-    return Run(float(np.mean(err**2)), float(np.mean(np.abs(err) <= 2.0 * np.sqrt(var))), delays, latest)
+    return Run(mse, coverage, delays, latest)
 
 
 @dataclass
@@ -178,6 +180,11 @@ def summary(results: Sequence[StreamResult]) -> list[str]:
             rows.append(f"  {r.seed:>6} {s.name:>3} {s.kind:>12} {s.rate:6.1f} Hz  true {s.delay * 1e3:7.2f} ms  "
                         f"learned {d * 1e3:7.2f} +- {se * 1e3:5.2f} ms {latest}  {'ok' if ok else 'MISSED'}")
             false_learned += r.runs["default0"].delays.get(s.name, (0.0, 0.0))[0] != 0.0
+    for r in results:
+        m = {k: v.mse for k, v in r.runs.items()}
+        rows.append(f"  {r.seed:>6} MSE ideal {m['ideal']:.3g} default {m['default']:.3g}; without delays ideal "
+                    f"{m['ideal0']:.3g} default {m['default0']:.3g}: efficiency ratio {r.efficiency_ratio:.3f}, "
+                    f"coverage {r.runs['default'].coverage:.3f} / {r.runs['default0'].coverage:.3f}")
     eff = [r.efficiency_ratio for r in results]
     cal = [r.calibration_ratio for r in results]
     n = max(others, 1)
