@@ -24,7 +24,7 @@ from adaptnav.filters.bank import FilterBank
 from adaptnav.filters.history import Entry, ReorderHistory
 from adaptnav.filters.kalman import UpdateResult, normalized
 from adaptnav.models.params import MotionParams, SensorParams
-from adaptnav.models.state import ParamState
+from adaptnav.models.state import DELAY, ParamState
 from adaptnav.rewinding import Rewinder
 from adaptnav.structure import POLICIES, Decision, StructurePolicy
 from adaptnav.structure.mode import steady_mode
@@ -33,6 +33,18 @@ from adaptnav.tuning import TUNERS, Observation, ParamProposal, Tuner
 from adaptnav.types import Code, Estimate, Event, EventType, Mode, Output, ParamReport, SensorSample
 
 _INNOVATION_FIELDS = ("innovation", "innovation_sensor", "innovation_used")
+
+
+def _with_delays_of(older: ParamProposal, newer: ParamProposal) -> ParamProposal:
+    """``newer``, which replaces ``older`` before either was applied, with the time offsets of ``older``
+    it does not set itself (an offset is learned apart from the other values: it is not superseded)."""
+    kept = {s: d for s, d in (older.delays or {}).items() if s not in (newer.delays or {})}
+    if not kept:
+        return newer
+    se = {k: v for k, v in (older.se or {}).items() if k[0] in kept and k[1] == DELAY}
+    n = {k: v for k, v in (older.n or {}).items() if k[0] in kept and k[1] == DELAY}
+    return newer._replace(delays={**kept, **(newer.delays or {})}, se={**se, **(newer.se or {})},
+                          n={**n, **(newer.n or {})})
 
 
 class Vehicle:
@@ -164,18 +176,22 @@ class Vehicle:
 
     def apply_proposal(self, proposal: ParamProposal, t: float | None) -> list[Output]:
         """Retune with a tuner's proposal (learned values, with their standard errors and evidence); its
-        time offsets go into the sensors' error models as they are now."""
+        time offsets go into the sensors' error models as they are now. A sensor's offset changes only
+        through the proposal's ``delays`` (error models proposed from older values keep the one in use)."""
         p = proposal
         sensors, se, n = dict(p.sensors or {}), dict(p.se or {}), dict(p.n or {})
-        for name, delay in (p.delays or {}).items():
-            if name not in self.params.sensors:
-                continue
+        delays = {name: self.params.delay(name) for name in sensors if name in self.params.sensors}
+        delays.update({name: d for name, d in (p.delays or {}).items() if name in self.params.sensors})
+        for name, delay in delays.items():
             if name not in sensors:  # only the offset is new: the sensor's other values stay as they are
                 se.update({k: v for k, v in self.params.se.items() if k[0] == name and k not in se})
                 n.update({k: v for k, v in self.params.n.items() if k[0] == name and k not in n})
             base = sensors.get(name, self.params.sensors[name])
             per_axis = base if isinstance(base, tuple) else (base,) * self.params.axes
-            sensors[name] = tuple(q.replace(delay=delay) for q in per_axis)  # type: ignore[misc]
+            if any(q.delay != delay for q in per_axis):
+                sensors[name] = tuple(q.replace(delay=delay) for q in per_axis)  # type: ignore[misc]
+            else:
+                sensors[name] = per_axis
         return self._retune(self.params.with_values(p.motion, sensors or None, "learned", se, n), t,
                             p.reason or "learned parameters", Code.LEARNED, p.evidence)
 
@@ -365,7 +381,7 @@ class Vehicle:
             observation = Observation(e.sensor, kind, sample, results, groups, used, e.sample.t)
             proposal = self.tuner.observe(observation, self.params)
             if proposal is not None:
-                self._proposal = proposal
+                self._proposal = proposal if self._proposal is None else _with_delays_of(self._proposal, proposal)
             outputs += self.indicator.observe(observation, self.params)
         if apply and self._proposal is not None and not self.defer_proposals:
             p, self._proposal = self._proposal, None

@@ -180,6 +180,10 @@ class AutoTuner(Tuner):
         """The lattice detectors of the sensors' values: quantisation steps and floors (:mod:`.quanta`)."""
         self._t_now = 0.0
         self.delays = DelayLearner(self.settings) if self.settings.learn_delays else None
+        self._delay: ParamProposal | None = None
+        """A time offset proposed and not yet handed out."""
+        self._delays_seen: dict[str, float] = {}
+        """sensor -> the time offset its channels' statistics were gathered with."""
         self.changes: list[tuple[float, float, tuple[str, ...]]] = []
         """Detected changes of a channel's noise level: (time detected, estimated onset, sensors)."""
 
@@ -190,15 +194,24 @@ class AutoTuner(Tuner):
     # -- the seam ------------------------------------------------------------------------------------
     def observe(self, observation: Observation, params: ParamState) -> ParamProposal | None:
         proposal = self._observe(observation, params)
-        if self.delays is None or not observation.used or len(observation.sample.value) != self.axes:
+        if self.delays is None:
             return proposal
-        sample = observation.sample
-        stamp = observation.stamp if observation.stamp is not None else sample.t
-        delay = self.delays.observe(observation.sensor, observation.kind, stamp, sample.value, params)
-        return proposal if proposal is not None else delay  # (a delay left over is looked at again later)
+        # every sample compared, used or left out: before its offset is known a late sensor's samples
+        # are left out for the misalignment itself, and the stamps' spacing must stay its own
+        if (observation.used or observation.results) and len(observation.sample.value) == self.axes:
+            sample = observation.sample
+            stamp = observation.stamp if observation.stamp is not None else sample.t
+            self._delay = self.delays.observe(observation.sensor, observation.kind, stamp, sample.value,
+                                              params) or self._delay
+        if proposal is not None or self._delay is None:
+            return proposal
+        delay, self._delay = self._delay, None  # (one proposal at a time: an offset waits for the next sample)
+        return delay
 
     def _observe(self, observation: Observation, params: ParamState) -> ParamProposal | None:
         self.params = params
+        if self.grid is not None and self.delays is not None:
+            self._shifted(params)
         sample = observation.sample
         sensor = observation.sensor
         if self.grid is None:
@@ -265,6 +278,15 @@ class AutoTuner(Tuner):
     def reported(self) -> dict[str, dict[str, ParamValue]]:
         """The ParamReport's optional ``quantum`` of each quantised sensor (:meth:`.quanta.Quanta.reported`)."""
         return self.quanta.reported()
+
+    def _shifted(self, params: ParamState) -> None:
+        """A sensor's time offset changed: what its channels' statistics hold was measured on the old
+        time axis (a misalignment looks like noise), so they are learned again."""
+        moved = [s for s, per_axis in params.sensors.items() if self._delays_seen.get(s, 0.0) != per_axis[0].delay]
+        for s in moved:
+            self._delays_seen[s] = params.sensors[s][0].delay
+        if moved:
+            self._forget(moved, None, 0)
 
     def _watch(self, sensor: str, observation: Observation, interval: float, params: ParamState) -> None:
         """The jump watch of one sensor (:mod:`.jump`)."""
@@ -354,6 +376,15 @@ class AutoTuner(Tuner):
         hit = [c for c in range(len(cs.channels)) if mask[:, c].any()]
         names = [cs.channels[c].name for c in hit]
         cells_since = int(max(1, min(since[:, c][mask[:, c]].min() for c in hit)))
+        self._forget(names, cs, cells_since)
+        self._change = {"sensors": names, "cells_since": cells_since}
+        t_now = self._t_now
+        self.changes.append((t_now, t_now - cells_since * cs.T, tuple(names)))
+        del self.changes[:-MAX_CHANGES]
+
+    def _forget(self, names: list[str], cs: ChannelSet | None, cells_since: int) -> None:
+        """Forget the statistics of the channels of ``names`` (those of ``cs`` but its last
+        ``cells_since`` cells), carry the other values as priors, and learn them again."""
         for a in range(self.axes):
             fit = self.fits[a]
             carried: dict[Key, Prior] = {}
@@ -368,15 +399,11 @@ class AutoTuner(Tuner):
         for other in self.sets.values():
             if any(n in other.names for n in names):
                 other.clear(keep_recent=cells_since if other is cs else 0)
-        self._cells = cs.cells
+        self._cells = cs.cells if cs is not None else max((s.cells for s in self.sets.values()), default=0)
         self._next_fit = self.settings.first_fit_cells
         self._selected_at = 0
         self._early = 0
         self._due = True
-        self._change = {"sensors": names, "cells_since": cells_since}
-        t_now = self._t_now
-        self.changes.append((t_now, t_now - cells_since * cs.T, tuple(names)))
-        del self.changes[:-MAX_CHANGES]
         for n in names:
             self.guesses.pop(n, None)
             if n in self.own:

@@ -11,8 +11,9 @@ least squares (:func:`offsets`: an accelerometer whose own pair with a position 
 placed through a second accelerometer), plus the reference's own configured offset.
 
 A new offset is proposed when it differs from the one in use by more than ``z_retune`` standard
-errors and by more than :data:`MIN_DELAY_CHANGE` (a smaller shift changes nothing the filter would
-notice at the rates it looks at), at most once every :data:`RETUNE_SEGMENTS` new segments of the pair.
+errors, or a learned one is known at least twice as precisely now, and by more than
+:data:`MIN_DELAY_CHANGE`, at most once every :data:`RETUNE_SEGMENTS` new
+segments of the pair.
 """
 
 from __future__ import annotations
@@ -23,17 +24,24 @@ import numpy as np
 
 from adaptnav.models.state import DELAY, ParamState
 from adaptnav.settings.tuning import TuningSettings
-from adaptnav.tuning.delays import MIN_SEGMENTS, DelayEstimate, PairSpectrum
+from adaptnav.tuning.delays import DelayEstimate, PairSpectrum
 from adaptnav.tuning.seam import ParamProposal
 
+RESOLUTIONS = ((32, 16), (128, 32))
+"""(intervals per Welch segment, segments before an estimate) of the two spectra every pair keeps: the
+short segments give a first estimate within seconds (a 10 s recording at 50 Hz holds 30 of them), the
+long ones, used once they are ready, reach the low frequencies where a position meter's phase lies
+(a pair with a position meter keeps only the long ones)."""
 MAX_INTERVAL = 0.5
 """Sensors sampled more sparsely than this (s) take no part: a Welch segment of 128 of their intervals
 would take minutes, and their phase could not show milliseconds."""
-MIN_DELAY_CHANGE = 1e-3
-"""The smallest change of an offset worth a retune (s)."""
+MIN_DELAY_CHANGE = 2e-4
+"""The smallest change of an offset worth a retune (s); above it the significance test alone decides."""
 MAX_SE_SHARE = 0.1
 """An offset whose SE exceeds this share of its sensor's sample interval is not proposed: the phases
 that carry it are too weak to rule out a slope off by a whole cycle at some frequency."""
+REFRESH_SHARE = 0.5
+"""A learned offset is also replaced when a new estimate's SE is below this share of its own."""
 RETUNE_SEGMENTS = 8
 """New segments of a pair between two looks at its estimate."""
 PRECISION_OMEGA = 2.0 * math.pi
@@ -56,8 +64,9 @@ class DelayLearner:
         self.kinds: dict[str, str] = {}
         self.intervals: dict[str, float] = {}
         self._last: dict[str, float] = {}
-        self.pairs: dict[tuple[str, str], PairSpectrum] = {}
+        self.pairs: dict[tuple[str, str], tuple[PairSpectrum, ...]] = {}
         self._looked: dict[tuple[str, str], int] = {}
+        """pair -> its spectra's segments, summed, at its last look."""
         self.pair_estimates: dict[tuple[str, str], DelayEstimate] = {}
         """(x, y) -> y's offset against x's, from their pair's latest look."""
         self.estimates: dict[str, DelayEstimate] = {}
@@ -65,7 +74,8 @@ class DelayLearner:
 
     def observe(self, sensor: str, kind: str, stamp: float, value: tuple[float, ...],
                 params: ParamState) -> ParamProposal | None:
-        """One used sample at its original stamp; a proposal when an offset is due for a retune."""
+        """One sample (used or left out) at its original stamp; a proposal when an offset is due for a
+        retune."""
         if sensor not in self.kinds:
             self.kinds[sensor] = kind
         previous = self._last.get(sensor)
@@ -74,9 +84,13 @@ class DelayLearner:
             self.intervals[sensor] = stamp - previous
             self._pair_up(sensor, len(value))
         proposal = None
-        for key, spectrum in self.pairs.items():
-            if sensor in key and spectrum.add(key.index(sensor), stamp, value):
-                proposal = self._look(key, spectrum, params) or proposal
+        for key, spectra in self.pairs.items():
+            if sensor not in key:
+                continue
+            which = key.index(sensor)
+            added = [spectrum.add(which, stamp, value) for spectrum in spectra]
+            if any(added):
+                proposal = self._look(key, spectra, params) or proposal
         return proposal
 
     def _pair_up(self, sensor: str, axes: int) -> None:
@@ -85,7 +99,10 @@ class DelayLearner:
         for other, interval in self.intervals.items():
             if other != sensor and interval <= MAX_INTERVAL:
                 x, y = sorted((sensor, other))
-                self.pairs[(x, y)] = PairSpectrum(self.kinds[x], self.kinds[y], axes)
+                # a position meter's phase lies at the lowest frequencies, which short segments miss
+                resolutions = RESOLUTIONS[1:] if "position" in (self.kinds[x], self.kinds[y]) else RESOLUTIONS
+                self.pairs[(x, y)] = tuple(PairSpectrum(self.kinds[x], self.kinds[y], axes, segment=segment,
+                                                        min_segments=least) for segment, least in resolutions)
 
     def _choose_reference(self, params: ParamState) -> str | None:
         candidates = [s for s in self.intervals if s in params.sensors and self.intervals[s] <= MAX_INTERVAL]
@@ -93,14 +110,16 @@ class DelayLearner:
             return None
         return min(candidates, key=lambda s: acceleration_level(self.kinds[s], params.sensors[s][0].sigma2))
 
-    def _look(self, key: tuple[str, str], spectrum: PairSpectrum, params: ParamState) -> ParamProposal | None:
-        since = spectrum.segments - self._looked.get(key, -RETUNE_SEGMENTS)
-        if spectrum.segments < MIN_SEGMENTS or since < RETUNE_SEGMENTS:
+    def _look(self, key: tuple[str, str], spectra: tuple[PairSpectrum, ...],
+              params: ParamState) -> ParamProposal | None:
+        segments = sum(s.segments for s in spectra)
+        if segments - self._looked.get(key, -RETUNE_SEGMENTS) < RETUNE_SEGMENTS:
             return None
-        self._looked[key] = spectrum.segments
-        estimate = spectrum.estimate()
-        if estimate is None:
+        estimates = [e for e in (s.estimate() for s in spectra) if e is not None]
+        if not estimates:
             return None
+        self._looked[key] = segments
+        estimate = estimates[-1]  # the longest segments ready: they reach the lowest frequencies
         self.pair_estimates[key] = estimate
         if self.reference is None:
             self.reference = self._choose_reference(params)
@@ -113,7 +132,9 @@ class DelayLearner:
             if e.se > MAX_SE_SHARE * self.intervals[sensor]:
                 continue  # a phase slope this uncertain may have slipped by a cycle
             change = abs(params.delay(reference) + e.value - params.delay(sensor))
-            if change > self.settings.z_retune * e.se and change > MIN_DELAY_CHANGE:
+            in_use_se = params.se.get((sensor, DELAY), (math.inf,))[0]
+            better = e.se < REFRESH_SHARE * in_use_se and in_use_se < math.inf  # (a learned value known better now)
+            if change > MIN_DELAY_CHANGE and (change > self.settings.z_retune * e.se or better):
                 z = change / e.se
                 best = max(best, (z, sensor)) if best else (z, sensor)
         if best is None:

@@ -138,7 +138,9 @@ class PairSpectrum:
     DFT: no interpolation, so no phase error of one), at the window's harmonics below the slower
     sensor's Nyquist frequency."""
 
-    def __init__(self, kind_x: str, kind_y: str, axes: int, segment: int = SEGMENT, memory: float = MEMORY) -> None:
+    def __init__(self, kind_x: str, kind_y: str, axes: int, segment: int = SEGMENT, memory: float = MEMORY,
+                 min_segments: int = MIN_SEGMENTS) -> None:
+        self.min_segments = min_segments
         self.kinds = (kind_x, kind_y)
         self.axes = axes
         self.segment = segment
@@ -221,9 +223,9 @@ class PairSpectrum:
         return self.weight**2 / self.weight2 / OVERLAP_REDUNDANCY
 
     def estimate(self, max_delay: float = MAX_DELAY) -> DelayEstimate | None:
-        """The delay of y against x from the sums, or None before :data:`MIN_SEGMENTS` or without a
+        """The delay of y against x from the sums, or None before ``min_segments`` or without a
         coherent frequency."""
-        if self.segments < MIN_SEGMENTS or self.step is None:
+        if self.segments < self.min_segments or self.step is None:
             return None
         k = self.effective_segments
         omega = self.omega
