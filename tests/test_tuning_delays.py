@@ -152,3 +152,24 @@ def test_the_default_roles_learn_a_delay_and_report_it_and_report_none_without_o
     # one stream (seed 5): how often a delay is learned where there is none is measured by `bench delays`
     _, _, report0 = _run(config, simulate(_scenario(0.0, seed=5)))
     assert all("delay" not in values for values in report0.sensors.values())
+
+
+def test_offsets_join_the_pairs_into_offsets_against_the_reference():
+    """A chain r-a-b: b's offset is the sum of the two pairs' and its variance the sum of theirs; a
+    third pair r-b averages in with inverse-variance weights; a sensor no pair joins is left out."""
+    from adaptnav.tuning.delay_learner import offsets
+    from adaptnav.tuning.delays import DelayEstimate
+
+    chain = {("a", "r"): DelayEstimate(-0.010, 0.001, 40), ("a", "b"): DelayEstimate(0.004, 0.002, 40),
+             ("c", "d"): DelayEstimate(0.5, 0.001, 40)}
+    got = offsets(chain, "r")
+    assert set(got) == {"a", "b"}
+    assert math.isclose(got["a"].value, 0.010) and math.isclose(got["b"].value, 0.014)
+    assert math.isclose(got["b"].se, math.hypot(0.001, 0.002))
+    closed = {**chain, ("b", "r"): DelayEstimate(-0.016, 0.002, 40)}
+    b = offsets(closed, "r")["b"]
+    via_chain, direct = (0.014, 0.001**2 + 0.002**2), (0.016, 0.002**2)
+    w = (1 / via_chain[1], 1 / direct[1])
+    # (a's offset moves too: the weighted mean of b over its two routes is a bound on the change)
+    assert min(via_chain[0], direct[0]) < b.value < max(via_chain[0], direct[0])
+    assert b.se < math.sqrt(1 / sum(w)) * 1.0001

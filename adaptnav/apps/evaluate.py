@@ -91,19 +91,21 @@ class Reading:
     warnings: list[str] = field(default_factory=list)
 
 
-def _messages(path: str, reading: Reading, kinds: tuple[str, ...]) -> Iterable[tuple[str, str, bytes]]:
-    """(prefix/vehicle, kind, payload) of the wanted kinds; a file damaged after some messages is a warning."""
+def topic_messages(path: str, kinds: tuple[str, ...], warnings: list[str]
+                   ) -> Iterable[tuple[str, str, str | None, bytes]]:
+    """(prefix/vehicle, kind, sensor, payload) of the wanted kinds; a file damaged after some messages is
+    a warning (in ``warnings``), one damaged before any an :class:`InputError`."""
     count = 0
     try:
         for m in read_recording(path):
             parts = parse_topic(m.topic)
             if parts is not None and parts.kind in kinds:
                 count += 1
-                yield f"{parts.prefix}/{parts.vehicle}", parts.kind, m.data
+                yield f"{parts.prefix}/{parts.vehicle}", parts.kind, parts.sensor, m.data
     except RecordingError as e:
         if count == 0:
             raise InputError(str(e)) from e
-        reading.warnings.append(f"{e}; evaluating the {count} {'/'.join(kinds)} messages read before")
+        warnings.append(f"{e}; using the {count} {'/'.join(kinds)} messages read before")
 
 
 def read(truth_path: str, output_path: str) -> Reading:
@@ -113,7 +115,7 @@ def read(truth_path: str, output_path: str) -> Reading:
     def record(key: str) -> VehicleRecord:
         return reading.vehicles.setdefault(key, VehicleRecord(key))
 
-    for key, _, data in _messages(truth_path, reading, ("truth",)):
+    for key, _, _, data in topic_messages(truth_path, ("truth",), reading.warnings):
         try:
             tr = decode_truth(data)
         except ValueError:
@@ -123,7 +125,7 @@ def read(truth_path: str, output_path: str) -> Reading:
         r.truth_t.append(tr.t)
         r.truth["position"].append(tr.position)
         r.truth["velocity"].append(tr.velocity)
-    for key, kind, data in _messages(output_path, reading, ("estimate", "event")):
+    for key, kind, _, data in topic_messages(output_path, ("estimate", "event"), reading.warnings):
         vehicle = key.rsplit("/", 1)[1]
         try:
             if kind == "event":

@@ -27,7 +27,7 @@ it the estimate follows the sensor's slow errors and the residual's deviation fa
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -36,17 +36,16 @@ import numpy as np
 from adaptnav.evaluation.allan import (
     ONE_SIGMA,
     AllanCurve,
+    AllanEntry,
     RatioRow,
     empirical_adev,
     median_interval,
     ratio_table,
 )
 from adaptnav.evaluation.allan_model import NoiseModel
-from adaptnav.io.mcap.recording import RecordingError, read_recording
 from adaptnav.io.rerun.entities import axis_names
 from adaptnav.models.params import SensorParams
 from adaptnav.types import ParamReport, SensorSample
-from adaptnav.wire.keys import parse_topic
 from adaptnav.wire.parse import Rejection, parse_sample
 from adaptnav.wire.schema import decode_params
 
@@ -81,40 +80,12 @@ class AllanInputs:
     warnings: list[str] = field(default_factory=list)
 
 
-@dataclass(frozen=True)
-class AllanEntry:
-    """One sensor axis: its curves (None: too few samples, or no residual for its kind) and its model."""
-
-    vehicle: str
-    sensor: str
-    kind: str
-    axis: str
-    dt: float
-    n: int
-    raw: AllanCurve | None
-    residual: AllanCurve | None
-    model: NoiseModel | None
-    raw_rows: list[RatioRow]
-    residual_rows: list[RatioRow]
-    note: str = ""
-
-
-def _topics(path: str, kinds: tuple[str, ...], inputs: AllanInputs) -> Iterator[tuple[str, str | None, bytes]]:
-    count = 0
-    try:
-        for m in read_recording(path):
-            parts = parse_topic(m.topic)
-            if parts is not None and parts.kind in kinds:
-                count += 1
-                yield f"{parts.prefix}/{parts.vehicle}", parts.sensor, m.data
-    except RecordingError as e:
-        inputs.warnings.append(f"{e}; the Allan deviation uses the {count} messages read before")
-
-
 def read_inputs(input_path: str, output_path: str) -> AllanInputs:
     """IN's sensor samples and OUT's last ParamReport of each vehicle."""
+    from adaptnav.apps.evaluate import topic_messages
+
     inputs = AllanInputs()
-    for key, sensor, data in _topics(input_path, ("sensor",), inputs):
+    for key, _, sensor, data in topic_messages(input_path, ("sensor",), inputs.warnings):
         s = parse_sample(data)
         if isinstance(s, Rejection) or sensor is None or not all(map(math.isfinite, s.value)):
             inputs.skipped += 1
@@ -126,7 +97,7 @@ def read_inputs(input_path: str, output_path: str) -> AllanInputs:
             continue
         series.t.append(s.t)
         series.values.append(s.value)
-    for key, _, data in _topics(output_path, ("params",), inputs):
+    for key, _, _, data in topic_messages(output_path, ("params",), inputs.warnings):
         try:
             report = decode_params(data, key.rsplit("/", 1)[1])
         except ValueError:

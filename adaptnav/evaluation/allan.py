@@ -155,3 +155,21 @@ def ratio_table(curve: AllanCurve, model: NoiseModel) -> list[RatioRow]:
         rows.append(RatioRow(float(curve.tau[i]), int(k), float(curve.edf[i]), e, float(curve.lo[i]),
                              float(curve.hi[i]), mod, float(se[i]), r, r * math.exp(-down), r * math.exp(up)))
     return rows
+
+
+@dataclass(frozen=True)
+class AllanEntry:
+    """One sensor axis: its curves (None: too few samples, or no residual for its kind) and its model."""
+
+    vehicle: str
+    sensor: str
+    kind: str
+    axis: str
+    dt: float
+    n: int
+    raw: AllanCurve | None
+    residual: AllanCurve | None
+    model: NoiseModel | None
+    raw_rows: list[RatioRow]
+    residual_rows: list[RatioRow]
+    note: str = ""

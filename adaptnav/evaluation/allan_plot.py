@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from adaptnav.apps.evaluate_allan import AllanEntry
+    from adaptnav.evaluation.allan import AllanEntry
 
 COLORS = {"model": "0.2", "raw": "#e67800", "residual": "#006edc"}
 

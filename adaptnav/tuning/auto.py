@@ -196,9 +196,9 @@ class AutoTuner(Tuner):
         proposal = self._observe(observation, params)
         if self.delays is None:
             return proposal
-        # every sample compared, used or left out: before its offset is known a late sensor's samples
-        # are left out for the misalignment itself, and the stamps' spacing must stay its own
-        if (observation.used or observation.results) and len(observation.sample.value) == self.axes:
+        # every sample, used or left out: before its offset is known a late sensor's samples are left
+        # out (or the sensor isolated) for the misalignment itself, and the stamps' spacing must stay its own
+        if len(observation.sample.value) == self.axes:
             sample = observation.sample
             stamp = observation.stamp if observation.stamp is not None else sample.t
             self._delay = self.delays.observe(observation.sensor, observation.kind, stamp, sample.value,

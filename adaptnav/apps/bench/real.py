@@ -78,6 +78,8 @@ class VehicleScores:
     rest: dict[int, list[tuple[float, float]]]
     """Per axis, the rest segments (s from the vehicle's first sample)."""
     t0: float
+    delays: dict[str, tuple[float, float]] = field(default_factory=dict)
+    """sensor -> (its time offset in the last ParamReport, SE), where it has one."""
 
 
 def _samples(path: Path) -> dict[str, dict[str, Samples]]:
@@ -155,7 +157,9 @@ def score_recording(path: Path, config: EngineConfig | None = None) -> list[Vehi
                         for name, c in channels.items() if name in learned]
         axes = names.get(vehicle) or [str(a) for a in range(n_axes)]
         kinds = {name: s.kind for name, s in sensors.items()}
-        out.append(VehicleScores(path.stem, vehicle, list(axes), kinds, nis, white, rest, t0))
+        delays = {name: (_per_axis(p["delay"], 0), _per_axis(p["delay"], 0, "se"))
+                  for name, p in learned.items() if "delay" in p}
+        out.append(VehicleScores(path.stem, vehicle, list(axes), kinds, nis, white, rest, t0, delays))
     return out
 
 
@@ -221,6 +225,11 @@ def print_scores(scores: list[VehicleScores]) -> None:
                   f"{learned:.3g} (1/{1 / learned:.3g}), rest data {rest:.3g} (1/{1 / rest:.3g}): {verdict}")
     if not pairs:
         print("  none")
+    print()
+    print("time offsets learned (the last ParamReport's optional delay, against the vehicle's time reference)")
+    for v in scores:
+        said = ", ".join(f"{s} {d * 1e3:.2f} +- {se * 1e3:.2f} ms" for s, (d, se) in sorted(v.delays.items()))
+        print(f"  {v.recording}/{v.vehicle}: {said or 'none'}")
 
 
 def run(args) -> int:

@@ -26,7 +26,7 @@ import numpy as np
 from adaptnav.evaluation.allan import AllanCurve
 
 if TYPE_CHECKING:
-    from adaptnav.apps.evaluate_allan import AllanEntry
+    from adaptnav.evaluation.allan import AllanEntry
 
 ROOT = "allan"
 LOGLOG = "loglog"
