@@ -10,6 +10,7 @@ Commands and liveliness seen before a sensor's first sample are remembered for w
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 GAP_FACTOR = 1.5
@@ -96,7 +97,12 @@ class SensorTrack:
 
     @classmethod
     def from_snapshot(cls, snap: dict) -> SensorTrack:
-        return cls(**snap)
+        track = cls(**snap)
+        for name in ("last_t", "typical_interval", "period"):
+            value = getattr(track, name)
+            if value is not None and not (isinstance(value, int | float) and math.isfinite(value)):
+                raise ValueError(f"sensor {track.name}: {name} {value!r} is not a finite number")
+        return track
 
 
 @dataclass(slots=True)
