@@ -1,19 +1,20 @@
 """Each sensor's time offset against the vehicle's time reference, learned online and retuned by the
 same significance rule as the spectral parameters.
 
-Every pair of sensors fast enough to show a delay keeps a :class:`~adaptnav.tuning.delays.PairSpectrum`
-of their samples at their own stamps. The time reference is the sensor the settings name
-(``time_reference``), else the most precise: the one whose white level, brought to acceleration units
-at 1 Hz (a position's sigma2 omega^4, a velocity's sigma2 omega^2, (2.62)), is lowest when the first
-estimate is ready; it stays the reference from then on. Each pair's phase slope is the difference of
-its two sensors' offsets; the offsets against the reference follow from all pairs at once by weighted
-least squares (:func:`offsets`: an accelerometer whose own pair with a position reference is weak is
-placed through a second accelerometer), plus the reference's own configured offset.
+Every pair of sensors fast enough to show a delay keeps :class:`~adaptnav.tuning.delays.PairSpectrum`
+sums of their samples at their own stamps, at the :data:`RESOLUTIONS`. The time reference is the
+sensor the settings name (``time_reference``), else the most precise: the one whose white level,
+brought to acceleration units at 1 Hz (a position's sigma2 omega^4, a velocity's sigma2 omega^2,
+(2.62)), is lowest when the first estimate is ready; it stays the reference from then on. Each
+pair's phase slope is the difference of its two sensors' offsets; the offsets against the reference
+follow from all pairs at once by weighted least squares (:func:`offsets`: an accelerometer whose own
+pair with a position reference is weak is placed through a second accelerometer), plus the
+reference's own configured offset.
 
 A new offset is proposed when it differs from the one in use by more than ``z_retune`` standard
 errors, or a learned one is known at least twice as precisely now, and by more than
-:data:`MIN_DELAY_CHANGE`, at most once every :data:`RETUNE_SEGMENTS` new
-segments of the pair.
+:data:`MIN_DELAY_CHANGE`, at most once every :data:`RETUNE_SEGMENTS` new segments of the pair.
+Its SE must be below :data:`MAX_SE_SHARE` of the sensor's sample interval.
 """
 
 from __future__ import annotations
