@@ -13,7 +13,9 @@ reference's own configured offset.
 
 A new offset is proposed when it differs from the one in use by more than ``z_retune`` standard
 errors, or a learned one is known at least twice as precisely now, and by more than
-:data:`MIN_DELAY_CHANGE`, at most once every :data:`RETUNE_SEGMENTS` new segments of the pair.
+:data:`MIN_DELAY_CHANGE`. A pair is looked at on the spectral fits' schedule: when its segments
+have grown by ``fit_growth`` since the last look, or by :data:`MAX_LOOK_SEGMENTS` (each look is a
+test: looking at every new segment would multiply the chance of a false offset).
 Its SE must be below :data:`MAX_SE_SHARE` of the sensor's sample interval.
 """
 
@@ -43,8 +45,8 @@ MAX_SE_SHARE = 0.1
 that carry it are too weak to rule out a slope off by a whole cycle at some frequency."""
 REFRESH_SHARE = 0.5
 """A learned offset is also replaced when a new estimate's SE is below this share of its own."""
-RETUNE_SEGMENTS = 8
-"""New segments of a pair between two looks at its estimate."""
+MAX_LOOK_SEGMENTS = 128
+"""New segments of a pair after which it is looked at whatever its growth."""
 PRECISION_OMEGA = 2.0 * math.pi
 """The angular frequency (1 Hz) at which sensors' white levels are compared to choose the reference."""
 _ORDER = {"position": 4, "velocity": 2, "acceleration": 0}
@@ -114,7 +116,8 @@ class DelayLearner:
     def _look(self, key: tuple[str, str], spectra: tuple[PairSpectrum, ...],
               params: ParamState) -> ParamProposal | None:
         segments = sum(s.segments for s in spectra)
-        if segments - self._looked.get(key, -RETUNE_SEGMENTS) < RETUNE_SEGMENTS:
+        last = self._looked.get(key)
+        if last is not None and segments < min(last * self.settings.fit_growth, last + MAX_LOOK_SEGMENTS):
             return None
         estimates = [e for e in (s.estimate() for s in spectra) if e is not None]
         if not estimates:
