@@ -145,12 +145,12 @@ def test_the_filter_takes_a_late_sensor_at_its_measurement_time_and_publishes_at
 
 def test_the_default_roles_learn_a_delay_and_report_it_and_report_none_without_one():
     config = with_adaptive_roles(EngineConfig(tuning_settings=TuningSettings(time_reference="a")))
-    _, _, report = _run(config, simulate(_scenario(0.03)))
+    _, _, report = _run(config, simulate(_scenario(0.03, 200.0)))
     d = report.sensors["b"]["delay"]
     assert abs(d.value - 0.03) < max(2.0 * d.se, 1e-3) and d.se > 0.0
     assert "delay" not in report.sensors["a"]
     # one stream (seed 5): how often a delay is learned where there is none is measured by `bench delays`
-    _, _, report0 = _run(config, simulate(_scenario(0.0, seed=5)))
+    _, _, report0 = _run(config, simulate(_scenario(0.0, 200.0, seed=5)))
     assert all("delay" not in values for values in report0.sensors.values())
 
 
