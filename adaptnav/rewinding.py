@@ -30,9 +30,10 @@ class Conductor(Protocol):
     policy: StructurePolicy
     history: ReorderHistory
     published: Any
+    """What the published estimates have counted (sequence number, last estimate, next report)."""
     params: ParamState
     defer_proposals: bool
-    """What the published estimates have counted (sequence number, last estimate, next report)."""
+    """While set, a tuner's proposal waits for the next sample."""
 
     def take(self, sensor: str, sample: SensorSample) -> list[Output]:
         """Take one accepted sample (a late one included)."""
@@ -121,10 +122,10 @@ class Rewinder:
         return outputs
 
     def reorder(self, sensor: str, sample: SensorSample, t: float) -> list[Output]:
-        """A sample (measured at ``t``) older than the newest one processed, within the history: go back to just before
-        the first later sample (or to the checkpoint before it), take this one, then the later ones
-        again. Only this sample's outputs are returned; the later samples' estimates were published
-        already."""
+        """A sample (measured at ``t``) older than the newest one processed, within the history: go back
+        to just before the first later sample (or to the checkpoint before it), take this one, then the
+        later ones again. Only this sample's outputs are returned; the later samples' estimates were
+        published already (with time offsets, this one's estimate is made again after them)."""
         v = self.vehicle
         earlier, later = v.history.take_since(t)
         self._rewind(earlier + later)

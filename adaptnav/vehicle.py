@@ -295,8 +295,7 @@ class Vehicle:
         bank = self.bank
         assert bank is not None
         t = entry.t
-        if t != sample.t:
-            sample = sample._replace(t=t)
+        sample = entry.measured()
         stamp = entry.sample.t
         sensor = track.name
         bank.predict(t)
@@ -377,8 +376,7 @@ class Vehicle:
             results, used = e.result if e.result is not None else ((), False)
             track = self.presence.tracks.get(e.sensor)
             kind = track.kind if track is not None else e.sample.kind
-            sample = e.sample if e.t == e.sample.t else e.sample._replace(t=e.t)
-            observation = Observation(e.sensor, kind, sample, results, groups, used, e.sample.t)
+            observation = Observation(e.sensor, kind, e.measured(), results, groups, used, e.sample.t)
             proposal = self.tuner.observe(observation, self.params)
             if proposal is not None:
                 self._proposal = proposal if self._proposal is None else _with_delays_of(self._proposal, proposal)

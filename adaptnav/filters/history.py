@@ -48,6 +48,10 @@ class Entry:
         self.full: Any = None
         self.result: Any = None
 
+    def measured(self) -> SensorSample:
+        """The sample at the entry's time (its stamp less its sensor's time offset), as the roles take it."""
+        return self.sample if self.t == self.sample.t else self.sample._replace(t=self.t)
+
 
 class ReorderHistory:
     """The entries of the last ``max(window, lookback)`` seconds of sample time, oldest first."""

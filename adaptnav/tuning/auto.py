@@ -184,6 +184,8 @@ class AutoTuner(Tuner):
         """A time offset proposed and not yet handed out."""
         self._delays_seen: dict[str, float] = {}
         """sensor -> the time offset its channels' statistics were gathered with."""
+        self._offsets_checked: ParamState | None = None
+        """The parameters :meth:`_shifted` last compared them with."""
         self.changes: list[tuple[float, float, tuple[str, ...]]] = []
         """Detected changes of a channel's noise level: (time detected, estimated onset, sensors)."""
 
@@ -210,8 +212,8 @@ class AutoTuner(Tuner):
 
     def _observe(self, observation: Observation, params: ParamState) -> ParamProposal | None:
         self.params = params
-        if self.grid is not None and self.delays is not None:
-            self._shifted(params)
+        if self.grid is not None and self.delays is not None and params is not self._offsets_checked:
+            self._shifted(params)  # (parameters are values: new ones are a new object)
         sample = observation.sample
         sensor = observation.sensor
         if self.grid is None:
@@ -282,6 +284,7 @@ class AutoTuner(Tuner):
     def _shifted(self, params: ParamState) -> None:
         """A sensor's time offset changed: what its channels' statistics hold was measured on the old
         time axis (a misalignment looks like noise), so they are learned again."""
+        self._offsets_checked = params
         moved = [s for s, per_axis in params.sensors.items() if self._delays_seen.get(s, 0.0) != per_axis[0].delay]
         for s in moved:
             self._delays_seen[s] = params.sensors[s][0].delay

@@ -119,11 +119,11 @@ class DelayLearner:
         last = self._looked.get(key)
         if last is not None and segments < min(last * self.settings.fit_growth, last + MAX_LOOK_SEGMENTS):
             return None
-        estimates = [e for e in (s.estimate() for s in spectra) if e is not None]
-        if not estimates:
+        # the longest segments ready: they reach the lowest frequencies
+        estimate = next((e for e in (s.estimate() for s in reversed(spectra)) if e is not None), None)
+        if estimate is None:
             return None
         self._looked[key] = segments
-        estimate = estimates[-1]  # the longest segments ready: they reach the lowest frequencies
         self.pair_estimates[key] = estimate
         if self.reference is None:
             self.reference = self._choose_reference(params)

@@ -41,7 +41,7 @@ MEMORY = 256.0
 """Segments the sums remember (exponential forgetting): a clock offset that drifts is followed."""
 MIN_SEGMENTS = 32
 """Segments behind an estimate before it is given at all."""
-MAX_DELAY = 0.5
+SEARCH_LIMIT = 0.5
 """Largest offset looked for (s), and at most a quarter of a segment."""
 MIN_COHERENCE = 0.05
 """Frequencies whose bias-corrected coherence is below this carry no usable phase."""
@@ -222,7 +222,7 @@ class PairSpectrum:
             return 0.0
         return self.weight**2 / self.weight2 / OVERLAP_REDUNDANCY
 
-    def estimate(self, max_delay: float = MAX_DELAY) -> DelayEstimate | None:
+    def estimate(self, max_delay: float = SEARCH_LIMIT) -> DelayEstimate | None:
         """The delay of y against x from the sums, or None before ``min_segments`` or without a
         coherent frequency."""
         if self.segments < self.min_segments or self.step is None:
